@@ -1,0 +1,1 @@
+"""The application: command line, real-time loop, viser GUI."""

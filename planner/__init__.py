@@ -1,0 +1,1 @@
+"""The planner: pure maths on numpy and pinocchio, no viser, no threads."""

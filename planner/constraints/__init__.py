@@ -1,0 +1,1 @@
+"""Constraints: one module per constraint kind."""

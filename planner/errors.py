@@ -1,0 +1,62 @@
+"""Errors raised by the planner, one class per kind of problem.
+
+Every error derives from :class:`SpaceTeleopError` so callers (the CLI, the GUI) can
+catch the whole family and show its message, which always names the problem.
+"""
+
+from __future__ import annotations
+
+
+class SpaceTeleopError(Exception):
+    """Base class of every error this package raises on purpose."""
+
+
+class RobotModelError(SpaceTeleopError):
+    """A robot description cannot be used (file, XML, frames, joints, inertias)."""
+
+
+class RobotFileNotFound(RobotModelError, FileNotFoundError):
+    """The URDF file does not exist or cannot be read."""
+
+
+class MalformedURDF(RobotModelError):
+    """The URDF is not well-formed XML or breaks the URDF structure."""
+
+
+class UnknownFrame(RobotModelError):
+    """The requested end-effector frame is not in the model."""
+
+
+class NoMovableJoint(RobotModelError):
+    """The URDF has no movable joint: nothing to control."""
+
+
+class UnsupportedJoint(RobotModelError):
+    """A joint kind the free-floating planner does not handle (only 1-DOF joints are)."""
+
+
+class MeshNotFound(RobotModelError):
+    """A mesh referenced by the URDF cannot be found."""
+
+
+class UnsafeMeshPath(RobotModelError):
+    """A mesh path points outside the robot's own folder (absolute or ``..``)."""
+
+
+class InvalidInertia(RobotModelError):
+    """A link has zero/negative mass or an inertia tensor that is not physically valid."""
+
+
+class InvalidJointRange(SpaceTeleopError, ValueError):
+    """A joint range is reversed, empty, non-finite or outside the URDF limits."""
+
+
+class InvalidTarget(SpaceTeleopError, ValueError):
+    """A target pose contains NaN/inf or is otherwise unusable."""
+
+
+class UnknownSolver(SpaceTeleopError, KeyError):
+    """No solver is registered under the requested name."""
+
+    def __str__(self) -> str:  # KeyError would quote the message
+        return str(self.args[0]) if self.args else ""

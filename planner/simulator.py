@@ -1,0 +1,68 @@
+"""Advance the free-floating state on the Lie group, keeping momentum at ``h0``.
+
+The joints follow the commanded velocity; the base follows from momentum
+conservation (:mod:`.kinematics`). One step is RKMK4: classical RK4 on the tangent
+vector ``u`` with ``q(t) = q_k ⊕ u(t)``, where the base part obeys
+``u̇_b = dexp⁻¹_{u_b} v_b`` (pinocchio's ``Jexp6``), so the scheme is 4th order and
+stays exactly on SE(3) × joint space.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+import numpy as np
+import pinocchio as pin
+
+from .model import RobotModel
+
+JointVelocity = np.ndarray | Callable[[float, np.ndarray], np.ndarray]
+"""Constant θ̇ over the step (zero-order hold), or a field ``θ̇(t, q)``."""
+
+
+class Simulator:
+    """Free-floating rigid multibody with conserved centroidal momentum ``h0``."""
+
+    def __init__(self, robot: RobotModel, h0: np.ndarray | None = None) -> None:
+        self.robot = robot
+        self.h0 = np.zeros(6) if h0 is None else np.asarray(h0, dtype=float).copy()
+        self._data = robot.model.createData()  # own data: the planner uses robot.data
+
+    def base_twist(self, q: np.ndarray, dtheta: np.ndarray) -> np.ndarray:
+        """(6,) base twist (base frame) that keeps momentum at ``h0`` for joint speeds θ̇."""
+        A_G = pin.computeCentroidalMap(self.robot.model, self._data, q)
+        return np.linalg.solve(A_G[:, :6], self.h0 - A_G[:, 6:] @ dtheta)
+
+    def velocity(self, q: np.ndarray, dtheta: np.ndarray) -> np.ndarray:
+        """(nv,) generalised velocity ``v = (v_base, θ̇)``."""
+        return np.concatenate((self.base_twist(q, dtheta), dtheta))
+
+    def _tangent_rate(self, q_k: np.ndarray, u: np.ndarray, dtheta: np.ndarray) -> np.ndarray:
+        """``u̇`` at ``q_k ⊕ u``: base part ``Jexp6(u_b)⁻¹ v_b``, joint part θ̇."""
+        model = self.robot.model
+        q = pin.integrate(model, q_k, u)
+        A_G = pin.computeCentroidalMap(model, self._data, q)
+        rhs = self.h0 - A_G[:, 6:] @ dtheta
+        # v_b = A_b⁻¹ rhs and u̇_b = Jexp6⁻¹ v_b, in one solve.
+        du_b = np.linalg.solve(A_G[:, :6] @ pin.Jexp6(u[:6]), rhs)
+        return np.concatenate((du_b, dtheta))
+
+    def step(self, q: np.ndarray, dtheta: JointVelocity, dt: float, t: float = 0.0) -> np.ndarray:
+        """Configuration after ``dt`` [s] from ``q`` at time ``t`` under joint velocity θ̇."""
+        field = dtheta if callable(dtheta) else None
+        model = self.robot.model
+        zero = np.zeros(model.nv)
+
+        def rate(c: float, u: np.ndarray) -> np.ndarray:
+            if field is None:
+                w = dtheta
+            else:
+                w = np.asarray(field(t + c * dt, pin.integrate(model, q, u)), dtype=float)
+            return self._tangent_rate(q, u, w)
+
+        k1 = rate(0.0, zero)
+        k2 = rate(0.5, 0.5 * dt * k1)
+        k3 = rate(0.5, 0.5 * dt * k2)
+        k4 = rate(1.0, dt * k3)
+        u = (dt / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+        return pin.integrate(model, q, u)

@@ -1,0 +1,1 @@
+"""Solvers, selectable by name at run time."""

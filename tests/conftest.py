@@ -1,0 +1,57 @@
+"""Shared fixtures: the default robot and a second, different robot (tests/data/six_dof)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+from space_teleop.planner.model import RobotModel, default_robot, from_urdf
+
+DATA = Path(__file__).parent / "data"
+SIX_DOF_URDF = DATA / "six_dof" / "six_dof.urdf"
+
+
+def load_six_dof() -> RobotModel:
+    """6 joints: revolute, continuous, prismatic and a fixed joint mid-chain."""
+    return from_urdf(SIX_DOF_URDF, "tool", package_dirs=[DATA])
+
+
+@pytest.fixture(scope="session", params=["space_robot", "six_dof"])
+def robot(request: pytest.FixtureRequest) -> RobotModel:
+    """Each robot in turn: nothing in the planner may assume 7 DOF."""
+    return default_robot() if request.param == "space_robot" else load_six_dof()
+
+
+@pytest.fixture(scope="session")
+def space_robot() -> RobotModel:
+    return default_robot()
+
+
+def random_theta(robot: RobotModel, rng: np.random.Generator, margin: float = 0.1) -> np.ndarray:
+    """Joint coordinates drawn inside the limits (shrunk by ``margin`` of each range)."""
+    lo = np.where(np.isfinite(robot.lower), robot.lower, -np.pi)
+    hi = np.where(np.isfinite(robot.upper), robot.upper, np.pi)
+    span = hi - lo
+    return rng.uniform(lo + margin * span, hi - margin * span)
+
+
+def random_q(robot: RobotModel, rng: np.random.Generator) -> np.ndarray:
+    """A random configuration: random base pose and joint coordinates inside the limits."""
+    quat = rng.normal(size=4)
+    return robot.configuration(
+        random_theta(robot, rng), rng.normal(size=3), quat / np.linalg.norm(quat)
+    )
+
+
+class SmoothMotion:
+    """Random smooth joint-velocity profile: a few sines per joint, within speed limits."""
+
+    def __init__(self, robot: RobotModel, rng: np.random.Generator, fraction: float = 0.5):
+        n = robot.n
+        self.amp = rng.uniform(0.2, 1.0, size=(3, n)) * fraction * robot.velocity_limit / 3.0
+        self.freq = rng.uniform(0.05, 0.5, size=(3, n)) * 2 * np.pi  # [rad/s]
+        self.phase = rng.uniform(0, 2 * np.pi, size=(3, n))
+
+    def __call__(self, t: float) -> np.ndarray:
+        return np.sum(self.amp * np.sin(self.freq * t + self.phase), axis=0)
