@@ -1,0 +1,44 @@
+"""Joint speed limits: ``v_max,i − |θ̇_i| ≥ 0``, from the previous command."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..activation import raised_cosine
+from ..model import RobotModel
+from .constraint import Constraint, ConstraintContext, ConstraintRows
+
+
+class JointVelocityLimit(Constraint):
+    """Row ``v_max − |θ̇_i|`` per joint, activated as the last command nears the limit.
+
+    Velocity is the unknown of the step, so the margin is measured on the previous
+    command (one step of lag) and an active row asks ``θ̇_i ≈ ±(v_max − b)``, the edge
+    of the buffer; the hard stage enforces the limit itself.
+    """
+
+    kind = "joint_velocity"
+
+    def __init__(self, robot: RobotModel) -> None:
+        self.v_max = robot.velocity_limit.copy()
+        self._names = tuple(f"{j.name} speed" for j in robot.joints)
+        self._eye = np.eye(robot.n)
+
+    def names(self) -> tuple[str, ...]:
+        return self._names
+
+    def compute_error(self, ctx: ConstraintContext) -> np.ndarray:
+        return self.v_max - np.abs(ctx.dtheta_prev)
+
+    def compute_jacobian(self, ctx: ConstraintContext, rows: np.ndarray) -> np.ndarray:
+        sign = np.sign(ctx.dtheta_prev[rows])
+        return -sign[:, None] * self._eye[rows]
+
+    def evaluate(self, ctx: ConstraintContext) -> ConstraintRows:
+        margin = self.compute_error(ctx)
+        buffer = ctx.settings.velocity_limit_buffer * self.v_max
+        h = raised_cosine(margin, buffer)
+        active = np.flatnonzero(h > 0.0)
+        J = self.compute_jacobian(ctx, active)
+        rate = -(self.v_max[active] - buffer[active])  # −sign·θ̇ ≈ −(v_max − b)
+        return ConstraintRows(self._names, self.kind, margin, h, active, J, rate)

@@ -1,0 +1,311 @@
+"""The planner: tasks + constraints + a selectable solver + the hard stage, per step.
+
+``Planner.step(q, targets, dt)`` is the whole control law: read the state, compute
+the free-floating kinematics once, build the task and constraint rows, solve with the
+selected law, make the command admissible, and report everything in a
+:class:`~.types.StepResult`. It never integrates: the simulator does.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import numpy as np
+
+from .constraints.clearance import Clearance
+from .constraints.constraint import Constraint, ConstraintContext, ConstraintRows
+from .constraints.joint_position import JointPositionLimit
+from .constraints.joint_velocity import JointVelocityLimit
+from .errors import InvalidJointRange, InvalidTarget
+from .hard_stage import enforce, speed_box
+from .kinematics import FreeFloatingKinematics, compute_kinematics, thin_svd
+from .model import RobotModel
+from .solvers import PRIORITISED, SOLVER_NAMES, Problem, get_solver
+from .tasks.attitude import BaseAttitudeTask
+from .tasks.end_effector import EndEffectorTask
+from .tasks.task import TaskContext
+from .types import ConstraintReport, PlannerSettings, StepResult, Targets
+
+__all__ = ["SOLVER_NAMES", "Planner", "TeachingInfo"]
+
+EQUATIONS = {
+    "hybrid": "θ̇ = J_b^# ω̃ + P · argmin(‖J_g θ̇ − (ẋ* − J_g θ̇₁)‖² + Σ hᵢ w‖J_cᵢ θ̇ − ẋ'_cᵢ‖²"
+    " + λ²‖θ̇‖²): attitude strict, end effector + constraints least squares in its null space",
+    "hybrid-uncompensated": "θ̇ = J_b^# ω̃ + P · argmin(‖J_g θ̇ − ẋ*‖² + Σ hᵢ w‖J_cᵢ θ̇ − ẋ_cᵢ‖²"
+    " + λ²‖θ̇‖²): as hybrid, without null-space task compensation",
+    "rns-strict": "θ̇ = J_b⁺ ω̃ + (J_g P)⁺ (ẋ* − J_g J_b⁺ ω̃): strict RNS; (J_g P)⁺ blows up at"
+    " algorithmic singularities",
+    "chiaverini": "θ̇ = J_b⁺ ω̃ + P J_g^# ẋ*: singularity-robust, secondary solved alone",
+    "extended-ls": "θ̇ = J_E* [ω̃; ẋ*; ẋ_c] (Eq. 8): one least squares, no priority; the"
+    " attitude gives way whenever tasks conflict",
+    "ee-only": "θ̇ = J_g^# ẋ*: end effector only, the base drifts freely",
+}
+
+
+class TeachingInfo(NamedTuple):
+    """The DOF budget and the singular values that explain the current state."""
+
+    n: int  # joints
+    primary_dim: int  # attitude task rows (3)
+    ee_dim: int  # end-effector task rows (3 position-only, 6 with orientation)
+    redundancy: int  # n − primary − ee (negative: the ee task cannot be exact in the RNS)
+    sigma_J_b: np.ndarray
+    sigma_J_g: np.ndarray  # of the end-effector task rows
+    sigma_J_gP: np.ndarray  # of the task rows restricted to the RNS
+    as_distance: float  # σ_k(J_g P) / σ_min(J_g), k = min(m, n − 3): ≪ 1 near an AS
+    equation: str
+
+
+def validate_targets(targets: Targets) -> None:
+    """Raise :class:`InvalidTarget` naming the first non-finite or malformed field."""
+    checks = {
+        "p_world_ee": (targets.p_world_ee, (3,)),
+        "R_world_ee": (targets.R_world_ee, (3, 3)),
+        "R_world_base": (targets.R_world_base, (3, 3)),
+        "omega_ref_world": (targets.omega_ref_world, (3,)),
+        "v_ref_world_ee": (targets.v_ref_world_ee, (3,)),
+        "obstacle_center": (targets.obstacle_center, (3,)),
+    }
+    for name, (value, shape) in checks.items():
+        arr = np.asarray(value, dtype=float)
+        if arr.shape != shape:
+            raise InvalidTarget(f"target field '{name}' has shape {arr.shape}, expected {shape}")
+        if not np.all(np.isfinite(arr)):
+            raise InvalidTarget(f"target field '{name}' is not finite: {arr.tolist()}")
+    for name in ("R_world_ee", "R_world_base"):
+        R = np.asarray(getattr(targets, name))
+        if np.abs(R.T @ R - np.eye(3)).max() > 1e-6 or np.linalg.det(R) < 0:
+            raise InvalidTarget(f"target field '{name}' is not a rotation matrix")
+    radius = float(targets.obstacle_radius)
+    if not np.isfinite(radius) or radius <= 0:
+        raise InvalidTarget(f"obstacle radius must be positive and finite, got {radius}")
+
+
+class Planner:
+    """Hybrid task-priority planner (and baselines) for one free-floating robot."""
+
+    def __init__(
+        self,
+        robot: RobotModel,
+        settings: PlannerSettings | None = None,
+        h0: np.ndarray | None = None,
+    ) -> None:
+        self.robot = robot
+        self.settings = settings if settings is not None else PlannerSettings()
+        get_solver(self.settings.solver)  # fail early on a bad name
+        self.h0 = np.zeros(6) if h0 is None else np.asarray(h0, dtype=float).copy()
+        self.lower = robot.lower.copy()
+        self.upper = robot.upper.copy()
+        self.dtheta_prev = np.zeros(robot.n)
+        self.attitude_task = BaseAttitudeTask()
+        self.ee_task = EndEffectorTask()
+        self.joint_position = JointPositionLimit(robot)
+        self.joint_velocity = JointVelocityLimit(robot)
+        self.clearance = Clearance(robot)
+        self._reach = self._estimate_reach()
+
+    # --- settings -------------------------------------------------------------------
+    def set_solver(self, name: str) -> None:
+        get_solver(name)
+        self.settings.solver = name
+
+    def set_joint_range(self, index: int, lower: float, upper: float) -> None:
+        """Narrow or widen joint ``index``'s range (within its URDF limits)."""
+        joint = self.robot.joints[index]
+        if not joint.bounded:
+            raise InvalidJointRange(f"joint '{joint.name}' is continuous: it has no range")
+        lo, hi = float(lower), float(upper)
+        if not (np.isfinite(lo) and np.isfinite(hi)):
+            raise InvalidJointRange(f"joint '{joint.name}': range [{lo}, {hi}] is not finite")
+        if lo > hi:
+            raise InvalidJointRange(f"joint '{joint.name}': range [{lo}, {hi}] is reversed")
+        eps = 1e-9
+        if lo < joint.lower - eps or hi > joint.upper + eps:
+            raise InvalidJointRange(
+                f"joint '{joint.name}': range [{lo:.4f}, {hi:.4f}] is outside its URDF limits "
+                f"[{joint.lower:.4f}, {joint.upper:.4f}]"
+            )
+        self.lower[index] = max(lo, joint.lower)
+        self.upper[index] = min(hi, joint.upper)
+
+    def reset(self) -> None:
+        """Forget the previous command (after a reset of the state)."""
+        self.dtheta_prev = np.zeros(self.robot.n)
+
+    def default_targets(self, q: np.ndarray) -> Targets:
+        """Targets that hold the current end-effector pose and base attitude."""
+        kin = compute_kinematics(self.robot, q, self.h0)
+        return Targets(
+            p_world_ee=kin.T_world_ee.translation.copy(),
+            R_world_ee=kin.T_world_ee.rotation.copy(),
+            R_world_base=kin.T_world_base.rotation.copy(),
+        )
+
+    # --- the step -------------------------------------------------------------------
+    def constraints(self) -> list[Constraint]:
+        s = self.settings
+        out: list[Constraint] = []
+        if s.joint_limits_enabled:
+            out.append(self.joint_position)
+        if s.velocity_limits_enabled:
+            out.append(self.joint_velocity)
+        if s.clearance_enabled:
+            out.append(self.clearance)
+        return out
+
+    def step(
+        self,
+        q: np.ndarray,
+        targets: Targets,
+        dt: float,
+        activation_override: dict[str, float] | None = None,
+    ) -> StepResult:
+        """The command for the next ``dt`` [s] from configuration ``q``.
+
+        ``activation_override`` forces chosen constraints' activations (by name) to a
+        value in [0, 1]: for teaching and for the invariance tests.
+        """
+        robot, s = self.robot, self.settings
+        solver = get_solver(s.solver)
+        kin = compute_kinematics(robot, q, self.h0)
+        theta = robot.theta(q)
+        task_ctx = TaskContext(kin, targets, s)
+        att = self.attitude_task.command(task_ctx)
+        ee = self.ee_task.command(task_ctx)
+        n = robot.n
+        if not s.ee_enabled:
+            ee = ee._replace(jacobian=np.zeros((0, n)), rate=np.zeros(0))
+
+        ctx = ConstraintContext(
+            robot, kin, theta, self.dtheta_prev, self.lower, self.upper, targets, s
+        )
+        rows = [c.evaluate(ctx) for c in self.constraints()]
+        report, J_c, rate_c, weight_c = self._stack(rows, activation_override, ctx)
+
+        problem = Problem(
+            kin=kin,
+            settings=s,
+            J_att=kin.J_b,
+            rate_att=att.rate,
+            attitude_enabled=s.attitude_enabled and s.solver != "ee-only",
+            J_ee=ee.jacobian,
+            rate_ee=ee.rate,
+            J_c=J_c,
+            rate_c=rate_c,
+            weight_c=weight_c,
+        )
+        dtheta = np.asarray(solver(problem), dtype=float)
+        if not np.all(np.isfinite(dtheta)):
+            dtheta = np.zeros(n)  # never command NaN; reported via the residuals
+        engaged, exact = False, True
+        if s.hard_stage:
+            box = speed_box(
+                theta, self.lower, self.upper, robot.velocity_limit, dt, s.return_speed_fraction
+            )
+            keep = kin.J_b if (s.solver in PRIORITISED and problem.attitude_enabled) else None
+            dtheta, engaged, exact = enforce(dtheta, box, keep)
+        self.dtheta_prev = dtheta
+
+        omega = kin.J_b @ dtheta + kin.omega_base0_world
+        omega_cmd = att.rate + kin.omega_base0_world
+        shoulder = robot.data.oMi[2].translation
+        return StepResult(
+            dtheta=dtheta,
+            omega_base_world=omega,
+            omega_cmd_world=omega_cmd,
+            attitude_error=att.error,
+            attitude_residual=float(np.linalg.norm(omega - omega_cmd)),
+            ee_position_error=ee.error[:3],
+            ee_orientation_error=ee.error[3:],
+            ee_out_of_reach=bool(np.linalg.norm(targets.p_world_ee - shoulder) > self._reach),
+            constraints=report,
+            hard_stage_engaged=engaged,
+            hard_stage_attitude_exact=exact,
+            solver=s.solver,
+        )
+
+    def _stack(
+        self,
+        rows: list[ConstraintRows],
+        override: dict[str, float] | None,
+        ctx: ConstraintContext,
+    ) -> tuple[ConstraintReport, np.ndarray, np.ndarray, np.ndarray]:
+        """All constraints' report, and the active rows stacked for the solver."""
+        n, w = self.robot.n, self.settings.constraint_weight
+        names: list[str] = []
+        kinds: list[str] = []
+        margins, acts, Js, rates, weights = [], [], [], [], []
+        constraints = {c.kind: c for c in self.constraints()}
+        for r in rows:
+            h = r.activation
+            active, J, rate = r.active, r.jacobian, r.rate
+            if override:
+                h = h.copy()
+                for i, name in enumerate(r.names):
+                    if name in override:
+                        h[i] = float(np.clip(override[name], 0.0, 1.0))
+                active = np.flatnonzero(h > 0.0)
+                J = constraints[r.kind].compute_jacobian(ctx, active) if active.size else None
+                J = np.zeros((0, n)) if J is None else J
+                rate = self._rates(r, active)
+            names += r.names
+            kinds += [r.kind] * len(r.names)
+            margins.append(r.margin)
+            acts.append(h)
+            Js.append(J)
+            rates.append(rate)
+            weights.append(w * h[active])
+        report = ConstraintReport(
+            tuple(names),
+            tuple(kinds),
+            np.concatenate(margins) if margins else np.zeros(0),
+            np.concatenate(acts) if acts else np.zeros(0),
+        )
+        if not Js:
+            return report, np.zeros((0, n)), np.zeros(0), np.zeros(0)
+        return report, np.vstack(Js), np.concatenate(rates), np.concatenate(weights)
+
+    def _rates(self, r: ConstraintRows, active: np.ndarray) -> np.ndarray:
+        s = self.settings
+        if r.kind == "joint_velocity":
+            v = self.joint_velocity.v_max[active]
+            return -(v - s.velocity_limit_buffer * v)
+        buffer = s.joint_limit_buffer if r.kind == "joint_position" else s.clearance_buffer
+        return s.constraint_gain * (buffer - r.margin[active])
+
+    # --- teaching -------------------------------------------------------------------
+    def teaching(self, q: np.ndarray) -> TeachingInfo:
+        kin = compute_kinematics(self.robot, q, self.h0)
+        return teaching_info(kin, self.settings)
+
+    def _estimate_reach(self) -> float:
+        """Upper bound of the arm's reach from the first joint: sum of segment lengths."""
+        import pinocchio as pin
+
+        model, data = self.robot.model, self.robot.model.createData()
+        q = self.robot.q_home()
+        pin.framesForwardKinematics(model, data, q)
+        points = [data.oMi[j].translation for j in range(2, model.njoints)]
+        points.append(data.oMf[self.robot.ee_frame_id].translation)
+        return float(sum(np.linalg.norm(b - a) for a, b in zip(points, points[1:], strict=False)))
+
+
+def teaching_info(kin: FreeFloatingKinematics, settings: PlannerSettings) -> TeachingInfo:
+    n = kin.J_b.shape[1]
+    rows = 6 if settings.ee_orientation_weight > 0 else 3
+    J_g = kin.J_g[:rows]
+    sigma_g = thin_svd(J_g)[1]
+    sigma_gp = thin_svd(J_g @ kin.P)[1]
+    k = min(rows, n - 3)
+    as_distance = float(sigma_gp[k - 1] / max(sigma_g[-1], 1e-300)) if k > 0 else 0.0
+    return TeachingInfo(
+        n=n,
+        primary_dim=3,
+        ee_dim=rows,
+        redundancy=n - 3 - rows,
+        sigma_J_b=kin.J_b_sigma.copy(),
+        sigma_J_g=sigma_g,
+        sigma_J_gP=sigma_gp,
+        as_distance=as_distance,
+        equation=EQUATIONS[settings.solver],
+    )
