@@ -1,0 +1,125 @@
+"""``space-teleop bench``: planner step times on the default robot, every solver.
+
+All constraint kinds are enabled, with the obstacle and a narrowed joint range placed
+so that some constraints are active. Medians and p99 are in µs; the reference is the
+bare pinocchio kinematics (centroidal map + frame Jacobian) measured in the same run.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+
+import numpy as np
+import pinocchio as pin
+from space_teleop.planner.model import default_robot
+from space_teleop.planner.planner import SOLVER_NAMES, Planner
+from space_teleop.planner.simulator import Simulator
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--steps", type=int, default=3000, help="timed steps per solver")
+    parser.add_argument("--json", action="store_true", help="print one JSON object")
+
+
+def _stats(samples_s: list[float]) -> dict[str, float]:
+    us = np.array(samples_s) * 1e6
+    return {"median_us": float(np.median(us)), "p99_us": float(np.percentile(us, 99))}
+
+
+def _time(fn, steps: int) -> dict[str, float]:
+    samples = []
+    for _ in range(steps):
+        t0 = time.perf_counter()
+        fn()
+        samples.append(time.perf_counter() - t0)
+    return _stats(samples)
+
+
+def run(args: argparse.Namespace) -> int:
+    if args.steps < 10:
+        raise SystemExit("space-teleop bench: --steps must be at least 10")
+    robot = default_robot()
+    model, data = robot.model, robot.model.createData()
+    q0 = robot.q_home()
+    fid = robot.ee_frame_id
+
+    def bare() -> None:
+        pin.computeCentroidalMap(model, data, q0)
+        pin.computeFrameJacobian(model, data, q0, fid, pin.LOCAL_WORLD_ALIGNED)
+
+    results: dict[str, object] = {"robot": robot.urdf_path.name, "steps": args.steps}
+    results["bare_kinematics"] = _time(bare, args.steps)
+    sim = Simulator(robot)
+    solvers = {}
+    for name in SOLVER_NAMES:
+        planner = Planner(robot)
+        planner.set_solver(name)
+        theta = robot.theta(q0)
+        planner.set_joint_range(3, theta[3] - 0.08, robot.upper[3])  # joint4 in its buffer
+        targets = planner.default_targets(q0)
+        targets.obstacle_center = targets.p_world_ee + np.array([0.0, 0.0, 0.35])
+        targets.p_world_ee = targets.p_world_ee + np.array([0.1, 0.05, 0.0])
+        q = q0.copy()
+        samples, active = [], []
+        for k in range(args.steps + 50):
+            t0 = time.perf_counter()
+            result = planner.step(q, targets, 1e-3)
+            if k >= 50:  # warm-up excluded
+                samples.append(time.perf_counter() - t0)
+                active.append(len(result.active_constraints))
+            q = sim.step(q, result.dtheta, 1e-3)
+        entry = _stats(samples)
+        entry["ratio_to_bare"] = entry["median_us"] / results["bare_kinematics"]["median_us"]
+        entry["mean_active_constraints"] = float(np.mean(active))
+        solvers[name] = entry
+    results["solvers"] = solvers
+    results["simulator_step"] = _time(lambda: sim.step(q0, np.full(robot.n, 0.1), 1e-3), args.steps)
+    results["pink"] = _pink_reference(args.steps)
+    if args.json:
+        print(json.dumps(results, indent=2))
+        return 0
+    b = results["bare_kinematics"]
+    print(f"robot {results['robot']}, {args.steps} steps each, all constraint kinds enabled")
+    print(f"bare pinocchio kinematics   median {b['median_us']:7.1f} µs  p99 {b['p99_us']:7.1f} µs")
+    for name, e in solvers.items():
+        print(
+            f"{name:22s}      median {e['median_us']:7.1f} µs  p99 {e['p99_us']:7.1f} µs"
+            f"  ×{e['ratio_to_bare']:.1f} bare  ({e['mean_active_constraints']:.1f} active)"
+        )
+    s = results["simulator_step"]
+    print(f"simulator RKMK4 step        median {s['median_us']:7.1f} µs  p99 {s['p99_us']:7.1f} µs")
+    pink = results["pink"]
+    if isinstance(pink, dict):
+        med, p99 = pink["median_us"], pink["p99_us"]
+        print(f"pink solve_ik (peer)        median {med:7.1f} µs  p99 {p99:7.1f} µs")
+    else:
+        print(f"pink solve_ik (peer)        {pink}")
+    return 0
+
+
+def _pink_reference(steps: int) -> dict[str, float] | str:
+    """pink's ``solve_ik`` on the same arm (fixed base): frame + posture task, if installed."""
+    try:
+        import pink
+        from pink.tasks import FrameTask, PostureTask
+    except ImportError:
+        return "not installed (pip install pin-pink to compare)"
+    from space_teleop.urdf import DEFAULT_URDF
+
+    fixed = pin.buildModelFromUrdf(str(DEFAULT_URDF))
+    config = pink.Configuration(fixed, fixed.createData(), pin.neutral(fixed) + 0.3)
+    ee = FrameTask("ee", position_cost=1.0, orientation_cost=0.1)
+    ee.set_target(config.get_transform_frame_to_world("ee"))
+    posture = PostureTask(cost=1e-3)
+    posture.set_target(config.q)
+    try:
+        import qpsolvers
+
+        solver = (
+            "proxqp" if "proxqp" in qpsolvers.available_solvers else qpsolvers.available_solvers[0]
+        )
+    except (ImportError, IndexError):
+        return "no QP solver available for pink"
+    return _time(lambda: pink.solve_ik(config, [ee, posture], 1e-3, solver=solver), steps)
