@@ -34,6 +34,25 @@ class HardStageResult(NamedTuple):
     attitude_exact: bool  # J_b θ̇ equals that of the solver's command
 
 
+def admissible(
+    dtheta: np.ndarray,
+    theta: np.ndarray,
+    lower: np.ndarray,
+    upper: np.ndarray,
+    v_max: np.ndarray,
+    dt: float,
+) -> bool:
+    """Fast check: every joint inside its range, stays inside, and under its speed limit."""
+    theta_next = theta + dt * dtheta
+    return bool(
+        np.all(np.abs(dtheta) <= v_max)
+        and np.all(theta >= lower)
+        and np.all(theta <= upper)
+        and np.all(theta_next >= lower)
+        and np.all(theta_next <= upper)
+    )
+
+
 def speed_box(
     theta: np.ndarray,
     lower: np.ndarray,

@@ -70,6 +70,14 @@ class RobotModel:
 
     def __post_init__(self) -> None:
         self.eye_n = np.eye(len(self.joints))  # (n, n), reused in hot loops
+        # Joint arrays are read every control step: build them once, read-only.
+        self._lower = _frozen([j.lower for j in self.joints])
+        self._upper = _frozen([j.upper for j in self.joints])
+        self._velocity_limit = _frozen([j.velocity_limit for j in self.joints])
+        self._idx_q = np.array([j.idx_q for j in self.joints], dtype=int)
+        self._continuous = np.array(
+            [i for i, j in enumerate(self.joints) if j.kind == "continuous"], dtype=int
+        )
 
     @property
     def n(self) -> int:
@@ -90,27 +98,25 @@ class RobotModel:
 
     @property
     def lower(self) -> np.ndarray:
-        """(n,) URDF lower bounds of θ (−inf for continuous joints)."""
-        return np.array([j.lower for j in self.joints])
+        """(n,) URDF lower bounds of θ (−inf for continuous joints), read-only."""
+        return self._lower
 
     @property
     def upper(self) -> np.ndarray:
-        """(n,) URDF upper bounds of θ (+inf for continuous joints)."""
-        return np.array([j.upper for j in self.joints])
+        """(n,) URDF upper bounds of θ (+inf for continuous joints), read-only."""
+        return self._upper
 
     @property
     def velocity_limit(self) -> np.ndarray:
-        """(n,) joint speed limits [rad/s or m/s]."""
-        return np.array([j.velocity_limit for j in self.joints])
+        """(n,) joint speed limits [rad/s or m/s], read-only."""
+        return self._velocity_limit
 
     def theta(self, q: np.ndarray) -> np.ndarray:
         """(n,) joint coordinates θ of a configuration (angle for continuous joints)."""
-        out = np.empty(self.n)
-        for i, j in enumerate(self.joints):
-            if j.kind == "continuous":
-                out[i] = np.arctan2(q[j.idx_q + 1], q[j.idx_q])
-            else:
-                out[i] = q[j.idx_q]
+        out = q[self._idx_q]
+        if self._continuous.size:
+            iq = self._idx_q[self._continuous]
+            out[self._continuous] = np.arctan2(q[iq + 1], q[iq])
         return out
 
     def configuration(
@@ -144,6 +150,12 @@ class RobotModel:
     def resolve_mesh(self, filename: str) -> str:
         """Absolute path of a mesh referenced by the URDF (``package://`` or relative)."""
         return str(resolve_mesh_path(filename, self.urdf_path.parent, self.package_dirs))
+
+
+def _frozen(values: list[float]) -> np.ndarray:
+    arr = np.array(values, dtype=float)
+    arr.flags.writeable = False
+    return arr
 
 
 def resolve_mesh_path(filename: str, urdf_dir: Path, package_dirs: tuple[Path, ...] = ()) -> Path:

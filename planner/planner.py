@@ -17,7 +17,7 @@ from .constraints.constraint import Constraint, ConstraintContext, ConstraintRow
 from .constraints.joint_position import JointPositionLimit
 from .constraints.joint_velocity import JointVelocityLimit
 from .errors import InvalidJointRange, InvalidTarget
-from .hard_stage import enforce, speed_box
+from .hard_stage import admissible, enforce, speed_box
 from .kinematics import FreeFloatingKinematics, compute_kinematics, thin_svd
 from .model import RobotModel
 from .solvers import PRIORITISED, SOLVER_NAMES, Problem, get_solver
@@ -179,9 +179,8 @@ class Planner:
         ctx = ConstraintContext(
             robot, kin, theta, self.dtheta_prev, self.lower, self.upper, targets, s
         )
-        rows = [c.evaluate(ctx) for c in self.constraints()]
-        report, J_c, rate_c, weight_c = self._stack(rows, activation_override, ctx)
-
+        position_like = [c for c in self.constraints() if c is not self.joint_velocity]
+        rows = [c.evaluate(ctx) for c in position_like]
         problem = Problem(
             kin=kin,
             settings=s,
@@ -190,15 +189,27 @@ class Planner:
             attitude_enabled=s.attitude_enabled and s.solver != "ee-only",
             J_ee=ee.jacobian,
             rate_ee=ee.rate,
-            J_c=J_c,
-            rate_c=rate_c,
-            weight_c=weight_c,
+            J_c=np.zeros((0, n)),
+            rate_c=np.zeros(0),
+            weight_c=np.zeros(0),
         )
+        report, J_c, rate_c, weight_c = self._stack(rows, activation_override, ctx)
+        problem = problem._replace(J_c=J_c, rate_c=rate_c, weight_c=weight_c)
         dtheta = np.asarray(solver(problem), dtype=float)
+        if s.velocity_limits_enabled:
+            # Speed margins on this step's own solution, then re-solve if any is active.
+            ctx = ctx._replace(dtheta_ref=dtheta)
+            rows.append(self.joint_velocity.evaluate(ctx))
+            report, J_c, rate_c, weight_c = self._stack(rows, activation_override, ctx)
+            if J_c.shape[0] > problem.J_c.shape[0]:
+                problem = problem._replace(J_c=J_c, rate_c=rate_c, weight_c=weight_c)
+                dtheta = np.asarray(solver(problem), dtype=float)
         if not np.all(np.isfinite(dtheta)):
             dtheta = np.zeros(n)  # never command NaN; reported via the residuals
         engaged, exact = False, True
-        if s.hard_stage:
+        if s.hard_stage and not admissible(
+            dtheta, theta, self.lower, self.upper, robot.velocity_limit, dt
+        ):
             box = speed_box(
                 theta, self.lower, self.upper, robot.velocity_limit, dt, s.return_speed_fraction
             )

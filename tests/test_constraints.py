@@ -12,14 +12,14 @@ from space_teleop.planner.planner import Planner
 from space_teleop.planner.simulator import Simulator
 
 
-def _context(planner: Planner, q: np.ndarray, targets, dtheta_prev=None) -> ConstraintContext:
+def _context(planner: Planner, q: np.ndarray, targets, dtheta_ref=None) -> ConstraintContext:
     robot = planner.robot
     kin = compute_kinematics(robot, q)
     return ConstraintContext(
         robot,
         kin,
         robot.theta(q),
-        np.zeros(robot.n) if dtheta_prev is None else dtheta_prev,
+        np.zeros(robot.n) if dtheta_ref is None else dtheta_ref,
         planner.lower,
         planner.upper,
         targets,
@@ -94,7 +94,7 @@ def test_joint_velocity_jacobian(space_robot):
     for i in range(space_robot.n):
         d2 = dtheta.copy()
         d2[i] += step
-        fd = (rows.compute_error(ctx._replace(dtheta_prev=d2)) - margin) / step
+        fd = (rows.compute_error(ctx._replace(dtheta_ref=d2)) - margin) / step
         np.testing.assert_allclose(fd, J[:, i], atol=1e-6)
 
 

@@ -99,25 +99,36 @@ class Clearance(Constraint):
         return self.distances(ctx) - ctx.settings.clearance_min
 
     def compute_jacobian(self, ctx: ConstraintContext, rows: np.ndarray) -> np.ndarray:
-        """Rows ``∂ḋ/∂θ̇``; needs :meth:`distances` at this configuration first."""
-        out = np.empty((rows.size, self.robot.model.nv))
-        for k, i in enumerate(rows):
-            result = self.geometry_data.distanceResults[int(i)]
-            normal = np.asarray(result.normal)
-            j1, j2 = self._joint[int(i)]
-            out[k] = self._point_row(j2, result.getNearestPoint2(), normal) - self._point_row(
-                j1, result.getNearestPoint1(), normal
-            )
-        return out[:, :6] @ ctx.kin.K + out[:, 6:]
+        """Rows ``∂ḋ/∂θ̇``; needs :meth:`distances` at this configuration first.
 
-    def _point_row(self, joint_id: int, point: np.ndarray, normal: np.ndarray) -> np.ndarray:
-        """``nᵀ ∂v_p/∂v`` for a point fixed to joint ``joint_id`` (zero for the world)."""
-        if joint_id == 0:
-            return np.zeros(self.robot.model.nv)
-        data = self.robot.data
-        J = pin.getJointJacobian(self.robot.model, data, joint_id, pin.LOCAL_WORLD_ALIGNED)
-        r = np.asarray(point) - data.oMi[joint_id].translation
-        return normal @ J[:3] + np.cross(r, normal) @ J[3:]
+        For a witness point ``p`` on the body of joint ``j`` (origin ``o``), ``nᵀ v_p =
+        [n; (p − o) × n]ᵀ J_j v`` with ``J_j`` the joint's LOCAL_WORLD_ALIGNED Jacobian.
+        """
+        model, data = self.robot.model, self.robot.data
+        out = np.zeros((rows.size, model.nv))
+        jacobians: dict[int, np.ndarray] = {}
+        origins: dict[int, np.ndarray] = {}
+
+        def add(k: int, joint_id: int, point: np.ndarray, n: np.ndarray, sign: float) -> None:
+            if joint_id == 0:  # the world (the obstacle) does not move
+                return
+            if joint_id not in jacobians:
+                jacobians[joint_id] = pin.getJointJacobian(
+                    model, data, joint_id, pin.LOCAL_WORLD_ALIGNED
+                )
+                origins[joint_id] = data.oMi[joint_id].translation
+            rx, ry, rz = point - origins[joint_id]
+            nx, ny, nz = n
+            w = (nx, ny, nz, ry * nz - rz * ny, rz * nx - rx * nz, rx * ny - ry * nx)
+            out[k] += sign * (np.array(w) @ jacobians[joint_id])
+
+        for k, i in enumerate(rows.tolist()):
+            result = self.geometry_data.distanceResults[i]
+            normal = result.normal
+            j1, j2 = self._joint[i]
+            add(k, j2, result.getNearestPoint2(), normal, 1.0)
+            add(k, j1, result.getNearestPoint1(), normal, -1.0)
+        return out[:, :6] @ ctx.kin.K + out[:, 6:]
 
     def evaluate(self, ctx: ConstraintContext) -> ConstraintRows:
         margin = self.compute_error(ctx)

@@ -13,6 +13,7 @@ from typing import NamedTuple
 
 import numpy as np
 
+from ..activation import raised_cosine
 from ..kinematics import FreeFloatingKinematics
 from ..model import RobotModel
 from ..types import PlannerSettings, Targets
@@ -24,7 +25,7 @@ class ConstraintContext(NamedTuple):
     robot: RobotModel
     kin: FreeFloatingKinematics
     theta: np.ndarray  # (n,) joint coordinates
-    dtheta_prev: np.ndarray  # (n,) last commanded joint velocity
+    dtheta_ref: np.ndarray  # (n,) joint velocity the speed margins are measured on
     lower: np.ndarray  # (n,) current joint bounds
     upper: np.ndarray  # (n,)
     targets: Targets
@@ -72,8 +73,6 @@ def rows_from_margins(
     buffer: float | np.ndarray,
 ) -> ConstraintRows:
     """Standard evaluation: raised-cosine activation and ``ẋ = k_c (b − c)``."""
-    from ..activation import raised_cosine
-
     h = raised_cosine(margin, buffer)
     active = np.flatnonzero(h > 0.0)
     n = ctx.theta.shape[0]

@@ -10,11 +10,13 @@ from .constraint import Constraint, ConstraintContext, ConstraintRows
 
 
 class JointVelocityLimit(Constraint):
-    """Row ``v_max − |θ̇_i|`` per joint, activated as the last command nears the limit.
+    """Row ``v_max − |θ̇_i|`` per joint, activated as a joint's speed nears its limit.
 
-    Velocity is the unknown of the step, so the margin is measured on the previous
-    command (one step of lag) and an active row asks ``θ̇_i ≈ ±(v_max − b)``, the edge
-    of the buffer; the hard stage enforces the limit itself.
+    Velocity is the unknown of the step, so the planner measures the margin on this
+    step's solution without speed rows (``ctx.dtheta_ref``) and re-solves with the
+    active rows, which ask ``θ̇_i ≈ ±(v_max − b)``, the edge of the buffer. [ours] (A
+    margin measured on the previous command would close a one-step-lag loop that
+    chatters.) The hard stage enforces the limit itself.
     """
 
     kind = "joint_velocity"
@@ -28,10 +30,10 @@ class JointVelocityLimit(Constraint):
         return self._names
 
     def compute_error(self, ctx: ConstraintContext) -> np.ndarray:
-        return self.v_max - np.abs(ctx.dtheta_prev)
+        return self.v_max - np.abs(ctx.dtheta_ref)
 
     def compute_jacobian(self, ctx: ConstraintContext, rows: np.ndarray) -> np.ndarray:
-        sign = np.sign(ctx.dtheta_prev[rows])
+        sign = np.sign(ctx.dtheta_ref[rows])
         return -sign[:, None] * self._eye[rows]
 
     def evaluate(self, ctx: ConstraintContext) -> ConstraintRows:
