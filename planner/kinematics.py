@@ -129,6 +129,14 @@ def thin_svd(A: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     return U, sigma, Vt
 
 
+def singular_values(A: np.ndarray) -> np.ndarray:
+    """Singular values of ``A`` (descending), without the singular vectors."""
+    _, sigma, _, info = lapack.dgesdd(A, compute_uv=0)
+    if info != 0:
+        raise np.linalg.LinAlgError(f"SVD did not converge (dgesdd info={info})")
+    return sigma
+
+
 def reaction_inertias(
     kin: FreeFloatingKinematics, h0: np.ndarray | None = None
 ) -> ReactionInertias:

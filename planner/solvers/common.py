@@ -7,7 +7,7 @@ from typing import NamedTuple
 import numpy as np
 from scipy.linalg import lapack
 
-from ..kinematics import FreeFloatingKinematics, thin_svd
+from ..kinematics import FreeFloatingKinematics, singular_values, thin_svd
 from ..types import PlannerSettings
 
 
@@ -67,7 +67,7 @@ def ee_damping(problem: Problem) -> float:
     s = problem.settings
     if problem.J_ee.shape[0] == 0:
         return 0.0
-    sigma = thin_svd(problem.J_ee)[1]
+    sigma = singular_values(problem.J_ee)
     return variable_damping(float(sigma[-1]), s.damping_epsilon_ee, s.damping_max_ee)
 
 
@@ -80,10 +80,16 @@ def solve_spd(H: np.ndarray, g: np.ndarray) -> np.ndarray:
 
 
 def weighted_least_squares(
-    blocks: list[tuple[np.ndarray, np.ndarray, np.ndarray | float]], n: int, lambda2: float
+    blocks: list[tuple[np.ndarray, np.ndarray, np.ndarray | float]],
+    n: int,
+    lambda2: float,
+    H_extra: np.ndarray | None = None,
 ) -> np.ndarray:
-    """``argmin Σ w ‖J θ̇ − r‖² + λ² ‖θ̇‖²`` over blocks ``(J, r, w)`` (w per row or scalar)."""
-    H = np.zeros((n, n))
+    """``argmin Σ w ‖J θ̇ − r‖² + λ² ‖θ̇‖² + θ̇ᵀ H_extra θ̇`` over blocks ``(J, r, w)``.
+
+    ``w`` is a scalar or one weight per row; ``H_extra`` a PSD (n, n) quadratic penalty.
+    """
+    H = np.zeros((n, n)) if H_extra is None else H_extra.copy()
     g = np.zeros(n)
     for J, r, w in blocks:
         if J.shape[0] == 0:

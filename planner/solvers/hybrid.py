@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..kinematics import thin_svd
+from ..kinematics import singular_values
 from .common import Problem, ee_damping, primary_damped, secondary_blocks, weighted_least_squares
 
 
@@ -30,10 +30,10 @@ def _hybrid(problem: Problem, compensate: bool) -> np.ndarray:
     lambda2 = s.damping_min**2 + ee_damping(problem)
     n = kin.P.shape[0]
     mu = reaction_penalty(problem)
+    # μ ‖(I − P) θ̇‖² = μ θ̇ᵀ (I − P) θ̇, since I − P is a symmetric projector.
+    penalty = mu * (np.eye(n) - kin.P) if mu > 0.0 else None
     blocks = secondary_blocks(problem, rate_ee, rate_c)
-    if mu > 0.0 and problem.attitude_enabled:
-        blocks.append((kin.P - np.eye(n), np.zeros(n), mu))  # μ ‖(I − P) θ̇‖²
-    dtheta_2 = weighted_least_squares(blocks, n, lambda2)
+    dtheta_2 = weighted_least_squares(blocks, n, lambda2, penalty)
     if not problem.attitude_enabled:
         return dtheta_2
     return dtheta_1 + kin.P @ dtheta_2
@@ -54,7 +54,7 @@ def reaction_penalty(problem: Problem) -> float:
     k = min(m, n - problem.J_att.shape[0])
     if s.reaction_penalty <= 0.0 or not problem.attitude_enabled or k <= 0:
         return 0.0
-    sigma_k = float(thin_svd(problem.J_ee @ problem.kin.P)[1][k - 1])
+    sigma_k = float(singular_values(problem.J_ee @ problem.kin.P)[k - 1])
     return s.reaction_penalty * min(1.0, sigma_k / s.as_epsilon) ** 2
 
 
