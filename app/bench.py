@@ -13,6 +13,7 @@ import time
 
 import numpy as np
 import pinocchio as pin
+
 from space_teleop.planner.model import default_robot
 from space_teleop.planner.planner import SOLVER_NAMES, Planner
 from space_teleop.planner.simulator import Simulator

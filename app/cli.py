@@ -1,4 +1,5 @@
-"""``space-teleop`` command line: ``serve`` (default), ``bench``.
+"""``space-teleop`` command line: ``serve`` (default), ``bench``, ``simulate``, ``compare``,
+``export-demo``.
 
 Each subcommand lives in its own module with ``add_arguments(parser)`` and
 ``run(args) -> int``; this file only dispatches and turns the package's errors into
@@ -17,6 +18,9 @@ from space_teleop.planner.errors import SpaceTeleopError
 SUBCOMMANDS: dict[str, tuple[str, str]] = {
     "serve": ("space_teleop.app.server", "start the browser sandbox (default)"),
     "bench": ("space_teleop.app.bench", "measure planner step times on the default robot"),
+    "simulate": ("space_teleop.app.simulate", "run a scenario headless: trace, summary, plots"),
+    "compare": ("space_teleop.app.compare", "every solver on every built-in scenario"),
+    "export-demo": ("space_teleop.app.export_demo", "write a self-contained static web demo"),
 }
 
 

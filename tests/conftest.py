@@ -6,6 +6,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+
 from space_teleop.planner.model import RobotModel, default_robot, from_urdf
 
 DATA = Path(__file__).parent / "data"

@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 from hypothesis import given
 from hypothesis import strategies as st
+
 from space_teleop.planner.activation import raised_cosine, raised_cosine_derivative
 
 buffers = st.floats(min_value=1e-3, max_value=10.0)

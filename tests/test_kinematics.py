@@ -6,6 +6,7 @@ import numpy as np
 import pinocchio as pin
 import pytest
 from conftest import random_q
+
 from space_teleop.planner.kinematics import compute_kinematics, reaction_inertias
 from space_teleop.planner.simulator import Simulator
 

@@ -9,6 +9,7 @@ import pinocchio as pin
 import pytest
 import yourdfpy
 from conftest import DATA, SIX_DOF_URDF, random_theta
+
 from space_teleop.planner import errors
 from space_teleop.planner.model import from_urdf, resolve_mesh_path
 

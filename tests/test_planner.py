@@ -6,6 +6,7 @@ import numpy as np
 import pinocchio as pin
 import pytest
 from conftest import random_q
+
 from space_teleop.planner.errors import InvalidJointRange, InvalidTarget, UnknownSolver
 from space_teleop.planner.kinematics import compute_kinematics
 from space_teleop.planner.planner import SOLVER_NAMES, Planner, validate_targets

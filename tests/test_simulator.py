@@ -6,6 +6,7 @@ import numpy as np
 import pinocchio as pin
 import pytest
 from conftest import SmoothMotion
+
 from space_teleop.planner.kinematics import (
     centroidal_momentum,
     compute_kinematics,

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+
 from space_teleop.planner.planner import Planner
 from space_teleop.planner.simulator import Simulator
 from space_teleop.planner.singularity import load, measures, singular_path

@@ -12,6 +12,7 @@ import pinocchio as pin
 import pytest
 import trimesh
 import yourdfpy
+
 from space_teleop.urdf import (
     DEFAULT_EE_FRAME,
     DEFAULT_HOME_JSON,
