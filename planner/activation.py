@@ -16,8 +16,8 @@ import numpy as np
 
 
 def raised_cosine(margin: np.ndarray, buffer: float | np.ndarray) -> np.ndarray:
-    """Activation ``h ∈ [0, 1]`` for each margin (vectorised)."""
-    x = np.clip(np.asarray(margin, dtype=float) / buffer, 0.0, 1.0)
+    """Activation ``h ∈ [0, 1]`` for each margin (vectorised; any finite margin is fine)."""
+    x = np.clip(np.asarray(margin, dtype=float), 0.0, buffer) / buffer  # clip first: no overflow
     return 0.5 * (1.0 + np.cos(np.pi * x))
 
 

@@ -13,7 +13,7 @@ from typing import NamedTuple
 import numpy as np
 
 from .constraints.clearance import Clearance
-from .constraints.constraint import Constraint, ConstraintContext, ConstraintRows
+from .constraints.constraint import MAX_DEPTH, Constraint, ConstraintContext, ConstraintRows
 from .constraints.joint_position import JointPositionLimit
 from .constraints.joint_velocity import JointVelocityLimit
 from .errors import InvalidJointRange, InvalidTarget
@@ -282,7 +282,7 @@ class Planner:
             v = self.joint_velocity.v_max[active]
             return -(v - s.velocity_limit_buffer * v)
         buffer = s.joint_limit_buffer if r.kind == "joint_position" else s.clearance_buffer
-        return s.constraint_gain * (buffer - r.margin[active])
+        return s.constraint_gain * (buffer - np.maximum(r.margin[active], -MAX_DEPTH * buffer))
 
     # --- teaching -------------------------------------------------------------------
     def teaching(self, q: np.ndarray) -> TeachingInfo:

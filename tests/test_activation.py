@@ -43,3 +43,10 @@ def test_c1_at_the_buffer_ends():
             assert abs(raised_cosine(edge + side, b) - raised_cosine(edge, b)) < 1e-12
             assert abs(raised_cosine_derivative(edge + side, b)) < 1e-6
     assert np.isclose(raised_cosine(b / 2, b), 0.5)
+
+
+def test_extreme_margins_do_not_overflow():
+    """Margins of ±1e307 (a blown-up baseline's speeds) give h without overflow warnings."""
+    with np.errstate(all="raise"):
+        h = raised_cosine(np.array([-1e307, 1e307, -np.inf, np.inf]), 0.01)
+    np.testing.assert_array_equal(h, [1.0, 0.0, 1.0, 0.0])

@@ -18,6 +18,8 @@ from ..kinematics import FreeFloatingKinematics
 from ..model import RobotModel
 from ..types import PlannerSettings, Targets
 
+MAX_DEPTH = 10.0  # rates saturate for violations deeper than this many buffer widths
+
 
 class ConstraintContext(NamedTuple):
     """What a constraint reads at one step."""
@@ -81,6 +83,6 @@ def rows_from_margins(
             constraint.names(), constraint.kind, margin, h, active, np.zeros((0, n)), np.zeros(0)
         )
     b = buffer[active] if isinstance(buffer, np.ndarray) else buffer
-    rate = ctx.settings.constraint_gain * (b - margin[active])
+    rate = ctx.settings.constraint_gain * (b - np.maximum(margin[active], -MAX_DEPTH * b))
     J = constraint.compute_jacobian(ctx, active)
     return ConstraintRows(constraint.names(), constraint.kind, margin, h, active, J, rate)
