@@ -1,0 +1,253 @@
+"""``space-teleop serve``: the browser sandbox (viser server + real-time control loop).
+
+:class:`Sandbox` wires a :class:`~.loop.ControlLoop` (planner + simulator at 1 kHz by
+default) to a viser server whose scene and panel (:mod:`.gui`) are refreshed by a
+separate publisher thread at 30–60 Hz. It binds 127.0.0.1 unless told otherwise.
+"""
+
+from __future__ import annotations
+
+import argparse
+import errno
+import logging
+import socket
+import sys
+import threading
+import time
+from pathlib import Path
+
+import viser
+
+from space_teleop.planner.model import RobotModel, default_robot, from_urdf
+from space_teleop.planner.types import PlannerSettings
+
+from .errors import AppError, PortInUse
+from .gui import Roles, SandboxGui
+from .loop import ControlLoop, PlannerFactory, solver_names
+from .loop_process import LoopProcess
+
+log = logging.getLogger(__name__)
+
+DEFAULT_HOST = "127.0.0.1"
+DEFAULT_PORT = 8080
+SWITCH_INTERVAL = 0.0005  # [s] GIL hand-over interval: keeps the loop thread's wake-up prompt
+
+
+def check_port_free(host: str, port: int) -> None:
+    """Raise :class:`PortInUse` if ``host:port`` cannot be bound (viser would silently
+    move to the next port)."""
+    if port == 0:
+        return
+    family = socket.AF_INET6 if ":" in host else socket.AF_INET
+    with socket.socket(family, socket.SOCK_STREAM) as sock:
+        sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+        try:
+            sock.bind((host, port))
+        except OSError as exc:
+            if exc.errno == errno.EADDRINUSE:
+                raise PortInUse(
+                    f"port {port} on {host} is already in use (another space-teleop? "
+                    f"try --port {port + 1})"
+                ) from None
+            raise AppError(f"cannot bind {host}:{port}: {exc.strerror}") from None
+
+
+class Sandbox:
+    """The whole interactive sandbox; ``start()`` / ``stop()`` (also a context manager)."""
+
+    def __init__(
+        self,
+        robot: RobotModel | None = None,
+        host: str = DEFAULT_HOST,
+        port: int = DEFAULT_PORT,
+        *,
+        rate: float = 1000.0,
+        publish_rate: float = 30.0,
+        algorithm: str = "hybrid",
+        view_only: bool = False,
+        planner_factory: PlannerFactory | None = None,
+        switch_interval: float | None = SWITCH_INTERVAL,
+        realtime: bool = True,
+        isolate: bool = True,
+        verbose: bool = False,
+    ) -> None:
+        if not (0 < publish_rate <= 120):
+            raise AppError(f"publish rate must be in (0, 120] Hz, got {publish_rate}")
+        if not (0 <= port <= 65535):
+            raise AppError(f"port must be in 0..65535, got {port}")
+        self.robot = robot if robot is not None else default_robot()
+        self.host = host
+        self.requested_port = port
+        self.publish_rate = publish_rate
+        self.view_only = view_only
+        self.verbose = verbose
+        self.switch_interval = switch_interval
+        self.realtime = realtime
+        names = solver_names()
+        if names and algorithm not in names:
+            raise AppError(f"unknown algorithm '{algorithm}' (known: {', '.join(names)})")
+        loop_class = LoopProcess if isolate else ControlLoop
+        self.loop: ControlLoop | LoopProcess = loop_class(
+            self.robot,
+            rate=rate,
+            settings=PlannerSettings(solver=algorithm),
+            planner_factory=planner_factory,
+        )
+        self.server: viser.ViserServer | None = None
+        self.gui: SandboxGui | None = None
+        self.roles = Roles(view_only)
+        self._publisher: threading.Thread | None = None
+        self._stop = threading.Event()
+        self._old_switch_interval: float | None = None
+
+    @property
+    def port(self) -> int:
+        if self.server is None:
+            raise AppError("the sandbox is not running")
+        return self.server.get_port()
+
+    @property
+    def url(self) -> str:
+        host = "127.0.0.1" if self.host in ("0.0.0.0", "") else self.host
+        return f"http://{host}:{self.port}"
+
+    def start(self) -> Sandbox:
+        if self.server is not None:
+            return self
+        check_port_free(self.host, self.requested_port)
+        self.loop.start(realtime=self.realtime)  # before viser: the child is spawned clean
+        server = viser.ViserServer(host=self.host, port=self.requested_port, verbose=self.verbose)
+        if self.requested_port != 0 and server.get_port() != self.requested_port:
+            server.stop()  # viser moved to another port: the address was taken meanwhile
+            self.loop.stop()
+            raise PortInUse(f"port {self.requested_port} on {self.host} is already in use")
+        self.server = server
+        try:
+            self.gui = SandboxGui(server, self.loop, self.robot, self.roles, self.publish_rate)
+        except Exception:
+            server.stop()
+            self.server = None
+            self.loop.stop()
+            raise
+        if self.switch_interval is not None and isinstance(self.loop, ControlLoop):
+            self._old_switch_interval = sys.getswitchinterval()
+            sys.setswitchinterval(self.switch_interval)
+        self._stop.clear()
+        self._publisher = threading.Thread(target=self._publish_loop, name="publisher", daemon=True)
+        self._publisher.start()
+        return self
+
+    def stop(self) -> None:
+        """Stop the loop, the publisher and the server (frees the port)."""
+        self._stop.set()
+        if self._publisher is not None:
+            self._publisher.join(2.0)
+            self._publisher = None
+        self.loop.stop()
+        if self.server is not None:
+            self.server.stop()
+            self.server = None
+        if self._old_switch_interval is not None:
+            sys.setswitchinterval(self._old_switch_interval)
+            self._old_switch_interval = None
+
+    def __enter__(self) -> Sandbox:
+        return self.start()
+
+    def __exit__(self, *exc: object) -> None:
+        self.stop()
+
+    def _publish_loop(self) -> None:
+        period = 1.0 / self.publish_rate
+        t0 = time.perf_counter()
+        k = 0
+        while not self._stop.is_set():
+            k += 1
+            try:
+                assert self.gui is not None
+                self.gui.publish()
+            except Exception:  # keep publishing; a client may have left mid-update
+                log.exception("publishing failed")
+            now = time.perf_counter()
+            deadline = t0 + k * period
+            if deadline < now:  # publishing is slow: skip frames, never queue them
+                k = int((now - t0) / period) + 1
+                deadline = t0 + k * period
+            self._stop.wait(deadline - now)
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument(
+        "--host",
+        default=DEFAULT_HOST,
+        help="address to bind (default 127.0.0.1; 0.0.0.0 exposes the robot to the network)",
+    )
+    parser.add_argument("--port", type=int, default=DEFAULT_PORT, help="port (default 8080)")
+    parser.add_argument(
+        "--robot", type=Path, default=None, help="URDF of another robot (default: built-in)"
+    )
+    parser.add_argument("--ee-frame", default=None, help="end-effector frame of --robot")
+    parser.add_argument(
+        "--package-dir",
+        type=Path,
+        action="append",
+        default=[],
+        help="folder holding package:// mesh packages (repeatable)",
+    )
+    parser.add_argument("--rate", type=float, default=1000.0, help="control rate [Hz]")
+    parser.add_argument(
+        "--publish-rate", type=float, default=30.0, help="browser refresh rate [Hz] (30–60)"
+    )
+    parser.add_argument("--algorithm", default="hybrid", help="initial solver")
+    parser.add_argument(
+        "--view-only",
+        action="store_true",
+        help="one driver (the first client to connect); every other client only watches",
+    )
+
+
+def load_robot(args: argparse.Namespace) -> RobotModel:
+    if args.robot is None:
+        if args.ee_frame is not None:
+            raise AppError("--ee-frame needs --robot")
+        return default_robot()
+    if args.ee_frame is None:
+        raise AppError("--robot needs --ee-frame (the end-effector frame's name)")
+    return from_urdf(args.robot, args.ee_frame, package_dirs=list(args.package_dir))
+
+
+def run(args: argparse.Namespace) -> int:
+    logging.basicConfig(level=logging.INFO, format="%(levelname)s %(name)s: %(message)s")
+    if args.host in ("0.0.0.0", "::", ""):
+        print(
+            f"space-teleop: warning: binding {args.host or 'all interfaces'}: anyone on "
+            "your network can open the sandbox and drive the robot",
+            file=sys.stderr,
+        )
+    sandbox = Sandbox(
+        load_robot(args),
+        args.host,
+        args.port,
+        rate=args.rate,
+        publish_rate=args.publish_rate,
+        algorithm=args.algorithm,
+        view_only=args.view_only,
+        verbose=False,
+    )
+    try:
+        sandbox.start()
+    except BaseException:  # e.g. Ctrl-C while starting: free the port before leaving
+        sandbox.stop()
+        raise
+    mode = "view-only (first client drives)" if args.view_only else "all clients drive"
+    print(
+        f"space-teleop: sandbox on {sandbox.url} · {args.rate:g} Hz loop · {mode} · Ctrl-C to stop"
+    )
+    try:
+        while True:
+            time.sleep(1.0)
+    except KeyboardInterrupt:
+        pass
+    finally:
+        sandbox.stop()
+    return 0

@@ -1,0 +1,218 @@
+"""Browser tests: real headless Chromium against a sandbox started by the fixture.
+
+Every check reads the effect server-side (the loop's planner and snapshot), so the page
+is only the input device, as it is for a person.
+"""
+
+from __future__ import annotations
+
+import io
+import shutil
+import socket
+import time
+from collections.abc import Callable, Iterator
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+playwright_sync = pytest.importorskip("playwright.sync_api")
+pytest.importorskip("space_teleop.planner.planner")
+
+from space_teleop.app.server import Sandbox  # noqa: E402
+from space_teleop.planner.model import RobotModel  # noqa: E402
+
+CHROMIUM = shutil.which("chromium") or "/usr/bin/chromium"
+CHROMIUM_ARGS = [
+    "--headless",
+    "--no-sandbox",
+    "--disable-gpu",
+    "--disable-background-networking",
+    "--disable-component-update",
+    "--disable-sync",
+    "--no-first-run",
+]
+SCREENSHOT = Path(__file__).resolve().parents[1] / "static" / "screenshot.png"
+
+pytestmark = pytest.mark.skipif(not Path(CHROMIUM).exists(), reason="chromium not installed")
+
+
+def free_port() -> int:
+    with socket.socket() as sock:
+        sock.bind(("127.0.0.1", 0))
+        return sock.getsockname()[1]
+
+
+def wait_for(condition: Callable[[], bool], timeout: float = 10.0, what: str = "") -> None:
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        if condition():
+            return
+        time.sleep(0.05)
+    raise AssertionError(f"timed out after {timeout} s waiting for {what or condition}")
+
+
+@pytest.fixture(scope="module")
+def sandbox(space_robot: RobotModel) -> Iterator[Sandbox]:
+    # 250 Hz: these tests check function, not timing (bench_loop does), and the browser's
+    # software renderer needs the CPU more than the loop does here.
+    sb = Sandbox(space_robot, port=free_port(), rate=250.0)
+    sb.start()
+    yield sb
+    sb.stop()
+
+
+@pytest.fixture(scope="module")
+def page(sandbox: Sandbox):
+    with playwright_sync.sync_playwright() as pw:
+        browser = pw.chromium.launch(executable_path=CHROMIUM, args=CHROMIUM_ARGS)
+        page = browser.new_page(viewport={"width": 1100, "height": 700})
+        page.goto(sandbox.url)
+        assert sandbox.server is not None
+        wait_for(lambda: len(sandbox.server.get_clients()) >= 1, 30.0, "the websocket client")
+        page.get_by_text("Role: driver").wait_for(timeout=30_000)
+        yield page
+        browser.close()
+
+
+def open_tab(page, name: str) -> None:
+    page.get_by_role("tab", name=name).click()
+
+
+def input_by_label(page, label: str):
+    """The element a viser label belongs to (``<label for=id>``)."""
+    element_id = page.locator("label", has_text=label).first.get_attribute("for")
+    return page.locator(f"[id='{element_id}']")
+
+
+def test_page_connects(sandbox: Sandbox, page) -> None:
+    assert sandbox.server is not None and len(sandbox.server.get_clients()) == 1
+    page.get_by_text("Connected").first.wait_for(timeout=10_000)
+    assert page.get_by_text("all clients may drive").count() >= 1
+
+
+def test_robot_renders(sandbox: Sandbox, page) -> None:
+    from PIL import Image, ImageChops
+
+    open_tab(page, "Control")
+    close = page.locator(".mantine-Notification-closeButton")  # "software WebGL" notice
+    for i in range(close.count()):
+        close.nth(i).click()
+    time.sleep(1.5)  # a few frames of the software renderer
+    with_robot = page.screenshot()
+    SCREENSHOT.parent.mkdir(exist_ok=True)
+    SCREENSHOT.write_bytes(with_robot)
+    assert sandbox.gui is not None
+    sandbox.gui.urdf_vis.show_visual = False
+    try:
+        time.sleep(1.5)
+        without_robot = page.screenshot()
+    finally:
+        sandbox.gui.urdf_vis.show_visual = True
+    a = Image.open(io.BytesIO(with_robot)).convert("RGB")
+    b = Image.open(io.BytesIO(without_robot)).convert("RGB")
+    diff = np.asarray(ImageChops.difference(a, b)).max(axis=2)
+    robot_pixels = int((diff > 40).sum())
+    assert robot_pixels > 5000, f"only {robot_pixels} pixels changed when the robot was hidden"
+    # and the canvas is not blank: many distinct colours in the scene
+    assert len(np.unique(np.asarray(a).reshape(-1, 3), axis=0)) > 500
+
+
+def test_algorithm_dropdown_switches_the_solver(sandbox: Sandbox, page) -> None:
+    open_tab(page, "Control")
+    input_by_label(page, "Algorithm").click()
+    page.get_by_role("option", name="rns-strict", exact=True).click()
+    wait_for(lambda: sandbox.loop.snapshot.settings.solver == "rns-strict", 5.0, "solver switch")
+    wait_for(lambda: sandbox.loop.snapshot.result.solver == "rns-strict", 5.0, "new solver runs")
+    input_by_label(page, "Algorithm").click()
+    page.get_by_role("option", name="hybrid", exact=True).click()
+    wait_for(lambda: sandbox.loop.snapshot.settings.solver == "hybrid", 5.0, "switch back")
+
+
+def test_numeric_target_entry_moves_the_arm(sandbox: Sandbox, page) -> None:
+    open_tab(page, "Control")
+    snap = sandbox.loop.snapshot
+    start_target = snap.targets.p_world_ee.copy()
+    start_q = snap.q.copy()
+    new_z = round(float(start_target[2]) - 0.08, 4)
+    first = input_by_label(page, "Position [m]")
+    z_input = first.locator("xpath=ancestor::div[contains(@class,'mantine-Flex-root')][1]")
+    z_input = z_input.locator("input").nth(2)
+    z_input.fill(f"{new_z}")
+    z_input.press("Enter")
+    z_input.press("Tab")
+    wait_for(
+        lambda: abs(sandbox.loop.snapshot.targets.p_world_ee[2] - new_z) < 1e-6,
+        5.0,
+        "the target from the page",
+    )
+    time.sleep(1.5)
+    snap = sandbox.loop.snapshot
+    theta_moved = np.abs(snap.q[7:] - start_q[7:]).max()
+    assert theta_moved > 1e-3, "the arm did not move"
+    assert abs(snap.targets.p_world_ee[0] - start_target[0]) < 1e-9  # x, y untouched
+    assert np.linalg.norm(snap.result.ee_position_error) < 0.08  # heading to the target
+
+
+def _drag_thumb(page, slider, thumb: int, fraction: float) -> None:
+    """Drag thumb ``thumb`` (0 lower, 1 upper) of a viser multi-slider to ``fraction``."""
+    track = slider.locator(".multi-slider-track").bounding_box()
+    box = slider.locator(".multi-slider-thumb").nth(thumb).bounding_box()
+    assert track is not None and box is not None
+    x0, y0 = box["x"] + box["width"] / 2, box["y"] + box["height"] / 2
+    page.mouse.move(x0, y0)
+    page.mouse.down()
+    x1 = track["x"] + fraction * track["width"]
+    for k in range(1, 11):
+        page.mouse.move(x0 + (x1 - x0) * k / 10, y0)
+    page.mouse.up()
+
+
+def test_joint_limit_slider_changes_the_planner_bound(sandbox: Sandbox, page) -> None:
+    open_tab(page, "Limits")
+    slider = input_by_label(page, "joint1 [°]")
+    urdf_lower = sandbox.robot.lower[0]
+    _drag_thumb(page, slider, 0, 0.2)  # lower bound from −170° to about −102°
+    wait_for(lambda: sandbox.loop.snapshot.lower[0] > urdf_lower + 0.5, 5.0, "a new lower bound")
+    lower_deg = np.rad2deg(sandbox.loop.snapshot.lower[0])
+    assert -130.0 < lower_deg < -70.0
+    assert sandbox.loop.snapshot.upper[0] == pytest.approx(sandbox.robot.upper[0])
+
+
+def test_joint_pushed_into_its_buffer_is_listed(sandbox: Sandbox, page) -> None:
+    # joint4 sits at about +110° in [−10°, 150°]: bring its upper bound next to it.
+    theta4 = np.rad2deg(sandbox.robot.theta(sandbox.loop.snapshot.q)[3])
+    lo, hi = np.rad2deg(sandbox.robot.lower[3]), np.rad2deg(sandbox.robot.upper[3])
+    fraction = (theta4 + 4.0 - lo) / (hi - lo)
+    open_tab(page, "Limits")
+    _drag_thumb(page, input_by_label(page, "joint4 [°]"), 1, fraction)
+    wait_for(lambda: sandbox.loop.snapshot.upper[3] < sandbox.robot.upper[3] - 0.1, 5.0, "bound")
+    wait_for(
+        lambda: "joint4 upper" in sandbox.loop.snapshot.result.active_constraints, 5.0, "active"
+    )
+    open_tab(page, "Constraints")
+    page.get_by_text("joint4 upper").first.wait_for(timeout=10_000)
+    assert page.get_by_text("Active constraints").count() >= 1
+
+
+def test_view_only_second_browser_is_a_spectator(sandbox: Sandbox, page) -> None:
+    sandbox.roles.view_only = True  # as with --view-only: the first client drives
+    try:
+        sandbox.gui._refresh_roles()
+        open_tab(page, "Control")
+        page.get_by_text("you are the only driver").wait_for(timeout=10_000)
+        other = page.context.browser.new_page(viewport={"width": 640, "height": 480})
+        other.goto(sandbox.url)
+        other.get_by_text("Role: spectator").wait_for(timeout=30_000)
+        page.get_by_text("2 clients connected").first.wait_for(timeout=10_000)
+        before = sandbox.loop.snapshot.settings.solver
+        input_by_label(other, "Algorithm").click()
+        other.get_by_role("option", name="chiaverini", exact=True).click()
+        time.sleep(0.5)
+        assert sandbox.loop.snapshot.settings.solver == before  # rejected
+        other.get_by_text("Only the driver may change").first.wait_for(timeout=10_000)
+        other.close()
+        wait_for(lambda: len(sandbox.server.get_clients()) == 1, 10.0, "the spectator to leave")
+    finally:
+        sandbox.roles.view_only = False
+        sandbox.gui._refresh_roles()
