@@ -94,3 +94,22 @@ def test_rk4_is_fourth_order(space_robot):
     ref = run(1e-3 / 8)
     errors = [np.linalg.norm(pin.difference(robot.model, ref, run(dt))) for dt in (4e-3, 2e-3)]
     assert 10.0 < errors[0] / errors[1] < 24.0
+
+
+def test_reactionless_command_held_per_step_drifts_only_at_order_dt(space_robot):
+    """θ̇ = P(q_k) ζ held over each 1 ms step (what a 1 kHz controller sends).
+
+    Within a step q moves, so P(q_k)ζ leaves the RNS by O(dt): the attitude drifts by
+    O(dt) over a fixed time (2.3e-6 rad in 10 s here). The closed-loop primary task
+    corrects this; the exact field test above shows P itself is exact.
+    """
+    robot = space_robot
+    rng = np.random.default_rng(5)
+    q = robot.q_home()
+    R0 = pin.Quaternion(q[6], q[3], q[4], q[5]).toRotationMatrix()
+    sim = Simulator(robot)
+    motion = SmoothMotion(robot, rng, fraction=1.0)
+    for k in range(STEPS):
+        q = sim.step(q, compute_kinematics(robot, q).P @ motion(k * DT), DT)
+    drift = rotation_angle(R0, pin.Quaternion(q[6], q[3], q[4], q[5]).toRotationMatrix())
+    assert 1e-9 < drift < 1e-5  # first-order in dt, not zero, not large
