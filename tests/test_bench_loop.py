@@ -7,19 +7,10 @@ and are reported by ``python -m space_teleop.app.bench_loop``, not asserted here
 from __future__ import annotations
 
 import re
-import shutil
 import subprocess
 import sys
-from pathlib import Path
-
-import pytest
-
-pytest.importorskip("playwright.sync_api")
-pytest.importorskip("space_teleop.planner.planner")
-CHROMIUM = shutil.which("chromium") or "/usr/bin/chromium"
 
 
-@pytest.mark.skipif(not Path(CHROMIUM).exists(), reason="chromium not installed")
 def test_bench_with_three_clients_reports_its_figures() -> None:
     proc = subprocess.run(
         [sys.executable, "-m", "space_teleop.app.bench_loop", "--clients", "3", "--seconds", "2"],

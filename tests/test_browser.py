@@ -14,14 +14,13 @@ from collections.abc import Callable, Iterator
 from pathlib import Path
 
 import numpy as np
+import playwright.sync_api as playwright_sync
 import pytest
 
-playwright_sync = pytest.importorskip("playwright.sync_api")
-pytest.importorskip("space_teleop.planner.planner")
+from space_teleop.app.server import Sandbox
+from space_teleop.planner.model import RobotModel
 
-from space_teleop.app.server import Sandbox  # noqa: E402
-from space_teleop.planner.model import RobotModel  # noqa: E402
-
+# Browser tests need Debian's chromium (README test command installs it): no skip.
 CHROMIUM = shutil.which("chromium") or "/usr/bin/chromium"
 CHROMIUM_ARGS = [
     "--headless",
@@ -33,8 +32,6 @@ CHROMIUM_ARGS = [
     "--no-first-run",
 ]
 SCREENSHOT = Path(__file__).resolve().parents[1] / "static" / "screenshot.png"
-
-pytestmark = pytest.mark.skipif(not Path(CHROMIUM).exists(), reason="chromium not installed")
 
 
 def free_port() -> int:

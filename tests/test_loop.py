@@ -193,7 +193,6 @@ def test_behind_schedule_skips_ahead_and_keeps_sim_time(space_robot: RobotModel)
 
 
 def test_real_planner_in_the_loop(space_robot: RobotModel) -> None:
-    pytest.importorskip("space_teleop.planner.planner")
     loop = ControlLoop(space_robot)
     loop.update_targets(p_world_ee=loop.snapshot.targets.p_world_ee + [0.0, 0.05, 0.0])
     snap = loop.run_steps(300)
