@@ -44,13 +44,10 @@ def admissible(
 ) -> bool:
     """Fast check: every joint inside its range, stays inside, and under its speed limit."""
     theta_next = theta + dt * dtheta
-    return bool(
-        np.all(np.abs(dtheta) <= v_max)
-        and np.all(theta >= lower)
-        and np.all(theta <= upper)
-        and np.all(theta_next >= lower)
-        and np.all(theta_next <= upper)
-    )
+    inside = np.minimum(theta, theta_next) >= lower
+    inside &= np.maximum(theta, theta_next) <= upper
+    inside &= np.abs(dtheta) <= v_max
+    return bool(inside.all())
 
 
 def speed_box(

@@ -40,6 +40,7 @@ class FreeFloatingKinematics(NamedTuple):
     J_g: np.ndarray  # (6, n) generalised Jacobian [m/s; rad/s] per θ̇
     xdot_ee0: np.ndarray  # (6,) end-effector twist forced by h0 alone
     P: np.ndarray  # (n, n) reaction null-space projector
+    P_perp: np.ndarray  # (n, n) I − P, projector onto the row space of J_b
     J_b_U: np.ndarray  # (3, r) left singular vectors of J_b
     J_b_sigma: np.ndarray  # (r,) singular values of J_b (descending), r = min(3, n)
     J_b_Vt: np.ndarray  # (r, n) right singular vectors of J_b
@@ -91,10 +92,11 @@ def compute_kinematics(
     xdot0 = xdot[:, n]
 
     U, sigma, Vt = thin_svd(J_b)
-    s_max = float(sigma[0])
-    rank = sum(1 for s in sigma if s > RANK_TOL * s_max) if s_max > 0.0 else 0
+    values = sigma.tolist()  # Python floats: cheaper than numpy scalars for a few compares
+    rank = sum(1 for s in values if s > RANK_TOL * values[0]) if values[0] > 0.0 else 0
     V_r = Vt[:rank]
-    P = robot.eye_n - V_r.T @ V_r
+    P_perp = V_r.T @ V_r  # I − P: projector onto the row space of J_b
+    P = robot.eye_n - P_perp
     return FreeFloatingKinematics(
         A_G=A_G,
         K=K,
@@ -105,6 +107,7 @@ def compute_kinematics(
         J_g=J_g,
         xdot_ee0=xdot0,
         P=P,
+        P_perp=P_perp,
         J_b_U=U,
         J_b_sigma=sigma,
         J_b_Vt=Vt,

@@ -8,6 +8,7 @@ selected law, make the command admissible, and report everything in a
 
 from __future__ import annotations
 
+import math
 from typing import NamedTuple
 
 import numpy as np
@@ -54,6 +55,11 @@ class TeachingInfo(NamedTuple):
     sigma_J_gP: np.ndarray  # of the task rows restricted to the RNS
     as_distance: float  # σ_k(J_g P) / σ_min(J_g), k = min(m, n − 3): ≪ 1 near an AS
     equation: str
+
+
+def _norm(x: np.ndarray) -> float:
+    """‖x‖ of a small vector (math.sqrt of a dot: a fraction of np.linalg.norm's cost)."""
+    return math.sqrt(float(x @ x))
 
 
 def validate_targets(targets: Targets) -> None:
@@ -103,6 +109,7 @@ class Planner:
         self.joint_velocity = JointVelocityLimit(robot)
         self.clearance = Clearance(robot)
         self._reach = self._estimate_reach()
+        self._label_cache: dict[tuple[str, ...], tuple[tuple[str, ...], tuple[str, ...]]] = {}
 
     # --- settings -------------------------------------------------------------------
     def set_solver(self, name: str) -> None:
@@ -181,6 +188,8 @@ class Planner:
         )
         position_like = [c for c in self.constraints() if c is not self.joint_velocity]
         rows = [c.evaluate(ctx) for c in position_like]
+        activations: list[np.ndarray] = []
+        J_c, rate_c, weight_c = self._active(rows, activation_override, ctx, activations)
         problem = Problem(
             kin=kin,
             settings=s,
@@ -189,22 +198,25 @@ class Planner:
             attitude_enabled=s.attitude_enabled and s.solver != "ee-only",
             J_ee=ee.jacobian,
             rate_ee=ee.rate,
-            J_c=np.zeros((0, n)),
-            rate_c=np.zeros(0),
-            weight_c=np.zeros(0),
+            J_c=J_c,
+            rate_c=rate_c,
+            weight_c=weight_c,
         )
-        report, J_c, rate_c, weight_c = self._stack(rows, activation_override, ctx)
-        problem = problem._replace(J_c=J_c, rate_c=rate_c, weight_c=weight_c)
         dtheta = np.asarray(solver(problem), dtype=float)
         if s.velocity_limits_enabled:
             # Speed margins on this step's own solution, then re-solve if any is active.
             ctx = ctx._replace(dtheta_ref=dtheta)
             rows.append(self.joint_velocity.evaluate(ctx))
-            report, J_c, rate_c, weight_c = self._stack(rows, activation_override, ctx)
-            if J_c.shape[0] > problem.J_c.shape[0]:
-                problem = problem._replace(J_c=J_c, rate_c=rate_c, weight_c=weight_c)
+            J_v, rate_v, weight_v = self._active(rows[-1:], activation_override, ctx, activations)
+            if J_v.shape[0]:
+                problem = problem._replace(
+                    J_c=np.vstack((problem.J_c, J_v)),
+                    rate_c=np.concatenate((problem.rate_c, rate_v)),
+                    weight_c=np.concatenate((problem.weight_c, weight_v)),
+                )
                 dtheta = np.asarray(solver(problem), dtype=float)
-        if not np.all(np.isfinite(dtheta)):
+        report = self._report(rows, activations)
+        if not np.isfinite(dtheta).all():
             dtheta = np.zeros(n)  # never command NaN; reported via the residuals
         engaged, exact = False, True
         if s.hard_stage and not admissible(
@@ -225,56 +237,70 @@ class Planner:
             omega_base_world=omega,
             omega_cmd_world=omega_cmd,
             attitude_error=att.error,
-            attitude_residual=float(np.linalg.norm(omega - omega_cmd)),
+            attitude_residual=_norm(omega - omega_cmd),
             ee_position_error=ee.error[:3],
             ee_orientation_error=ee.error[3:],
-            ee_out_of_reach=bool(np.linalg.norm(targets.p_world_ee - shoulder) > self._reach),
+            ee_out_of_reach=_norm(targets.p_world_ee - shoulder) > self._reach,
             constraints=report,
             hard_stage_engaged=engaged,
             hard_stage_attitude_exact=exact,
             solver=s.solver,
         )
 
-    def _stack(
+    def _active(
         self,
         rows: list[ConstraintRows],
         override: dict[str, float] | None,
         ctx: ConstraintContext,
-    ) -> tuple[ConstraintReport, np.ndarray, np.ndarray, np.ndarray]:
-        """All constraints' report, and the active rows stacked for the solver."""
+        activations: list[np.ndarray],
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Active rows stacked for the solver: ``(J_c, rate_c, w_c h)``.
+
+        Appends each kind's activations (after any override) to ``activations``.
+        """
         n, w = self.robot.n, self.settings.constraint_weight
-        names: list[str] = []
-        kinds: list[str] = []
-        margins, acts, Js, rates, weights = [], [], [], [], []
-        constraints = {c.kind: c for c in self.constraints()}
+        Js, rates, weights = [], [], []
         for r in rows:
-            h = r.activation
-            active, J, rate = r.active, r.jacobian, r.rate
+            h, active, J, rate = r.activation, r.active, r.jacobian, r.rate
             if override:
                 h = h.copy()
                 for i, name in enumerate(r.names):
                     if name in override:
                         h[i] = float(np.clip(override[name], 0.0, 1.0))
                 active = np.flatnonzero(h > 0.0)
-                J = constraints[r.kind].compute_jacobian(ctx, active) if active.size else None
-                J = np.zeros((0, n)) if J is None else J
+                kind = {c.kind: c for c in self.constraints()}[r.kind]
+                J = kind.compute_jacobian(ctx, active) if active.size else np.zeros((0, n))
                 rate = self._rates(r, active)
-            names += r.names
-            kinds += [r.kind] * len(r.names)
-            margins.append(r.margin)
-            acts.append(h)
-            Js.append(J)
-            rates.append(rate)
-            weights.append(w * h[active])
-        report = ConstraintReport(
-            tuple(names),
-            tuple(kinds),
-            np.concatenate(margins) if margins else np.zeros(0),
-            np.concatenate(acts) if acts else np.zeros(0),
-        )
+            activations.append(h)
+            if active.size:
+                Js.append(J)
+                rates.append(rate)
+                weights.append(w * h[active])
         if not Js:
-            return report, np.zeros((0, n)), np.zeros(0), np.zeros(0)
-        return report, np.vstack(Js), np.concatenate(rates), np.concatenate(weights)
+            return np.zeros((0, n)), np.zeros(0), np.zeros(0)
+        if len(Js) == 1:
+            return Js[0], rates[0], weights[0]
+        return np.vstack(Js), np.concatenate(rates), np.concatenate(weights)
+
+    def _report(
+        self, rows: list[ConstraintRows], activations: list[np.ndarray]
+    ) -> ConstraintReport:
+        """Every row's name, kind, margin and activation, in the order of ``rows``."""
+        names, kinds = self._labels(rows)
+        if not rows:
+            return ConstraintReport(names, kinds, np.zeros(0), np.zeros(0))
+        margins = np.concatenate([r.margin for r in rows])
+        return ConstraintReport(names, kinds, margins, np.concatenate(activations))
+
+    def _labels(self, rows: list[ConstraintRows]) -> tuple[tuple[str, ...], tuple[str, ...]]:
+        """Names and kinds of all rows, cached per combination of enabled kinds."""
+        key = tuple(r.kind for r in rows)
+        labels = self._label_cache.get(key)
+        if labels is None:
+            names = tuple(name for r in rows for name in r.names)
+            kinds = tuple(r.kind for r in rows for _ in r.names)
+            labels = self._label_cache[key] = (names, kinds)
+        return labels
 
     def _rates(self, r: ConstraintRows, active: np.ndarray) -> np.ndarray:
         s = self.settings

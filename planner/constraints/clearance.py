@@ -40,6 +40,7 @@ class Clearance(Constraint):
         model = robot.model
         self.geometry = robot.collision_model.copy()
         self._radius = float(obstacle_radius)
+        self._center: tuple[float, ...] = (0.0, 0.0, 0.0)  # obstacle placement starts at 0
         obstacle = pin.GeometryObject("obstacle", 0, pin.SE3.Identity(), coal.Sphere(self._radius))
         self.obstacle_id = self.geometry.addGeometryObject(obstacle)
 
@@ -79,13 +80,18 @@ class Clearance(Constraint):
         return self._names
 
     def _update_obstacle(self, ctx: ConstraintContext) -> None:
+        """Move/resize the obstacle only when the targets changed it (cheap otherwise)."""
         radius = float(ctx.targets.obstacle_radius)
+        center = tuple(ctx.targets.obstacle_center.tolist())
+        if radius == self._radius and center == self._center:
+            return
         obstacle = self.geometry.geometryObjects[self.obstacle_id]
         if radius != self._radius:
             obstacle.geometry = coal.Sphere(radius)
             self.geometry_data = self._make_geometry_data()
             self._radius = radius
-        obstacle.placement = pin.SE3(np.eye(3), np.asarray(ctx.targets.obstacle_center, float))
+        obstacle.placement = pin.SE3(np.eye(3), np.array(center))
+        self._center = center
 
     def distances(self, ctx: ConstraintContext) -> np.ndarray:
         """(m,) signed distances [m] of all pairs at the configuration in ``robot.data``."""

@@ -68,6 +68,26 @@ class Constraint(ABC):
         """Margins, activations and the active rows' tasks."""
 
 
+def inactive_rows(
+    constraint: Constraint, ctx: ConstraintContext, margin: np.ndarray
+) -> ConstraintRows:
+    """Rows of a constraint kind none of whose rows is active (all h = 0)."""
+    n = ctx.theta.shape[0]
+    return ConstraintRows(
+        constraint.names(),
+        constraint.kind,
+        margin,
+        np.zeros(margin.shape[0]),
+        _NO_ROWS,
+        np.zeros((0, n)),
+        _NO_RATES,
+    )
+
+
+_NO_ROWS = np.zeros(0, dtype=int)
+_NO_RATES = np.zeros(0)
+
+
 def rows_from_margins(
     constraint: Constraint,
     ctx: ConstraintContext,
@@ -75,13 +95,12 @@ def rows_from_margins(
     buffer: float | np.ndarray,
 ) -> ConstraintRows:
     """Standard evaluation: raised-cosine activation and ``ẋ = k_c (b − c)``."""
+    if (margin >= buffer).all():  # the common case: nothing in its buffer
+        return inactive_rows(constraint, ctx, margin)
     h = raised_cosine(margin, buffer)
     active = np.flatnonzero(h > 0.0)
-    n = ctx.theta.shape[0]
     if active.size == 0:
-        return ConstraintRows(
-            constraint.names(), constraint.kind, margin, h, active, np.zeros((0, n)), np.zeros(0)
-        )
+        return inactive_rows(constraint, ctx, margin)
     b = buffer[active] if isinstance(buffer, np.ndarray) else buffer
     rate = ctx.settings.constraint_gain * (b - np.maximum(margin[active], -MAX_DEPTH * b))
     J = constraint.compute_jacobian(ctx, active)

@@ -6,7 +6,7 @@ import numpy as np
 
 from ..activation import raised_cosine
 from ..model import RobotModel
-from .constraint import Constraint, ConstraintContext, ConstraintRows
+from .constraint import Constraint, ConstraintContext, ConstraintRows, inactive_rows
 
 
 class JointVelocityLimit(Constraint):
@@ -39,6 +39,8 @@ class JointVelocityLimit(Constraint):
     def evaluate(self, ctx: ConstraintContext) -> ConstraintRows:
         margin = self.compute_error(ctx)
         buffer = ctx.settings.velocity_limit_buffer * self.v_max
+        if (margin >= buffer).all():
+            return inactive_rows(self, ctx, margin)
         h = raised_cosine(margin, buffer)
         active = np.flatnonzero(h > 0.0)
         J = self.compute_jacobian(ctx, active)

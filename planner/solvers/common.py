@@ -37,8 +37,12 @@ def damped_apply(
     U: np.ndarray, sigma: np.ndarray, Vt: np.ndarray, rhs: np.ndarray, lambda2: float
 ) -> np.ndarray:
     """``J^# rhs`` with ``J^# = V diag(σ / (σ² + λ²)) Uᵀ`` (pure pseudo-inverse at λ = 0)."""
-    denom = sigma * sigma + lambda2
-    inv = np.divide(sigma, denom, out=np.zeros_like(sigma), where=denom > 1e-300)
+    if lambda2 > 0.0:
+        inv = sigma / (sigma * sigma + lambda2)
+    elif float(sigma[-1]) > 0.0:
+        inv = 1.0 / sigma
+    else:  # exactly singular and undamped: drop the zero directions
+        inv = np.divide(1.0, sigma, out=np.zeros_like(sigma), where=sigma > 0.0)
     return Vt.T @ (inv * (U.T @ rhs))
 
 

@@ -31,7 +31,7 @@ def _hybrid(problem: Problem, compensate: bool) -> np.ndarray:
     n = kin.P.shape[0]
     mu = reaction_penalty(problem)
     # μ ‖(I − P) θ̇‖² = μ θ̇ᵀ (I − P) θ̇, since I − P is a symmetric projector.
-    penalty = mu * (np.eye(n) - kin.P) if mu > 0.0 else None
+    penalty = mu * kin.P_perp if mu > 0.0 else None
     blocks = secondary_blocks(problem, rate_ee, rate_c)
     dtheta_2 = weighted_least_squares(blocks, n, lambda2, penalty)
     if not problem.attitude_enabled:
