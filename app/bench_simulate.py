@@ -1,0 +1,78 @@
+"""Headless throughput of ``simulate``: the six built-in scenarios with one solver at 1 kHz.
+
+Run as ``python -m space_teleop.app.bench_simulate [--duration S] [--algorithm NAME]``.
+Each run is exactly what ``simulate`` does (ControlLoop + trace recording, no plots or
+recording); the figure is simulated time / wall time. The target is ≥ 20× real time
+at 1 kHz (≤ 50 µs per step); the per-step split shows where the time goes.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+
+import numpy as np
+
+from space_teleop.planner.model import default_robot
+from space_teleop.planner.planner import SOLVER_NAMES
+
+from .scenarios import BUILTIN, load_scenario
+from .simulate import run_scenario
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--algorithm", default="hybrid", choices=SOLVER_NAMES)
+    parser.add_argument("--rate", type=float, default=1000.0, help="[Hz]")
+    parser.add_argument("--duration", type=float, help="[s] per scenario (default: full)")
+    parser.add_argument("--json", action="store_true", help="print one JSON object")
+    args = parser.parse_args(argv)
+    robot = default_robot()
+    rows = []
+    for name in BUILTIN:
+        scenario = load_scenario(name)
+        res = run_scenario(robot, scenario, args.algorithm, rate=args.rate, duration=args.duration)
+        s = res.summary
+        per_step = 1e6 * s["wall_time_s"] / s["steps"]
+        rows.append(
+            {
+                "scenario": name,
+                "steps": s["steps"],
+                "sim_s": s["duration_s"],
+                "wall_s": s["wall_time_s"],
+                "realtime_factor": s["realtime_factor"],
+                "per_step_us": per_step,
+                "planner_median_us": s["planner_step_us"]["median"],
+            }
+        )
+        if not args.json:
+            r = rows[-1]
+            print(
+                f"{name:<20} {r['steps']} steps in {r['wall_s']:.2f} s wall = "
+                f"{r['realtime_factor']:.2f}× real time ({per_step:.0f} µs/step, planner median "
+                f"{r['planner_median_us']:.0f} µs)",
+                flush=True,
+            )
+    sim = sum(r["sim_s"] for r in rows)
+    wall = sum(r["wall_s"] for r in rows)
+    total = {"sim_s": sim, "wall_s": wall, "realtime_factor": sim / wall, "target": 20.0}
+    total["per_step_us_median"] = float(np.median([r["per_step_us"] for r in rows]))
+    if args.json:
+        print(
+            json.dumps(
+                {"algorithm": args.algorithm, "rate_hz": args.rate, "runs": rows, "total": total},
+                indent=2,
+            )
+        )
+    else:
+        verdict = "meets" if total["realtime_factor"] >= 20 else "does NOT meet"
+        print(
+            f"total: {sim:.1f} s simulated in {wall:.1f} s wall = {total['realtime_factor']:.2f}× "
+            f"real time at {args.rate:g} Hz with {args.algorithm}; {verdict} the 20× target"
+        )
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,119 @@
+"""A viser scene recording (``.viser``) of a headless run, played back by the viser client.
+
+The scene is built like the GUI's (a ``/base`` frame whose pose is set each frame,
+the URDF under it through :class:`viser.extras.ViserUrdf`, the end-effector target
+and the obstacle), on a viser server used only for serialization: it binds
+127.0.0.1 on a free port, no client ever connects, and it is stopped at the end.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import io
+import socket
+from pathlib import Path
+
+import numpy as np
+import viser
+import yourdfpy
+from viser.extras import ViserUrdf
+
+from space_teleop.planner.lie import quat_wxyz_from_matrix
+from space_teleop.planner.model import RobotModel
+from space_teleop.planner.types import Targets
+
+CAMERA = {"position": (1.2, -5.6, 3.0), "look_at": (1.9, 0.0, 0.3), "up": (0.0, 0.0, 1.0)}
+
+
+def _free_port() -> int:
+    with socket.socket() as sock:
+        sock.bind(("127.0.0.1", 0))
+        return int(sock.getsockname()[1])
+
+
+def _load_urdf(robot: RobotModel) -> yourdfpy.URDF:
+    def handler(fname: str) -> str:
+        return robot.resolve_mesh(fname)
+
+    return yourdfpy.URDF.load(str(robot.urdf_path), filename_handler=handler)
+
+
+class SceneRecorder:
+    """Build the scene once, then :meth:`frame` per recorded instant; :meth:`finish`."""
+
+    def __init__(self, robot: RobotModel, targets: Targets, fps: float = 30.0) -> None:
+        self.robot = robot
+        self.period = 1.0 / float(fps)  # [s] of simulated time between frames
+        self._last_t: float | None = None
+        self._frames = 0
+        with contextlib.redirect_stdout(io.StringIO()):  # viser prints a banner regardless
+            self.server = viser.ViserServer(host="127.0.0.1", port=_free_port(), verbose=False)
+        try:
+            self._build(targets)
+        except Exception:
+            self.close()
+            raise
+
+    def _build(self, targets: Targets) -> None:
+        s = self.server.scene
+        s.set_up_direction("+z")
+        self.serializer = self.server.get_scene_serializer()
+        s.add_grid("/grid", width=8.0, height=8.0, position=(1.0, 0.0, -1.0))
+        s.add_frame("/world_axes", axes_length=0.3, axes_radius=0.01)
+        self.base = s.add_frame("/base", axes_length=0.5, axes_radius=0.012)
+        self.urdf = _load_urdf(self.robot)
+        self.vis = ViserUrdf(self.server, self.urdf, root_node_name="/base")
+        names = list(self.urdf.actuated_joint_names)
+        self._order = [self.robot.joint_names.index(n) for n in names]
+        self.target = s.add_icosphere(
+            "/targets/ee", radius=0.03, color=(255, 170, 0), position=targets.p_world_ee
+        )
+        self.desired = s.add_frame(
+            "/targets/base_desired",
+            axes_length=0.7,
+            axes_radius=0.006,
+            wxyz=quat_wxyz_from_matrix(targets.R_world_base),
+        )
+        self.obstacle = s.add_icosphere(
+            "/obstacle",
+            radius=float(targets.obstacle_radius),
+            color=(200, 60, 200),
+            opacity=0.35,
+            position=targets.obstacle_center,
+        )
+
+    def due(self, t: float) -> bool:
+        return self._last_t is None or t >= self._last_t + self.period - 1e-12
+
+    def frame(self, t: float, q: np.ndarray, targets: Targets) -> None:
+        """Pose the scene at simulated time ``t`` [s] (call when :meth:`due`)."""
+        if self._last_t is not None:
+            self.serializer.insert_sleep(max(t - self._last_t, 0.0))
+        self._last_t = t
+        self._frames += 1
+        self.base.position = q[0:3]
+        self.base.wxyz = np.array([q[6], q[3], q[4], q[5]])
+        self.vis.update_cfg(self.robot.theta(q)[self._order])
+        self.target.position = targets.p_world_ee
+        self.desired.position = q[0:3]
+        self.desired.wxyz = quat_wxyz_from_matrix(targets.R_world_base)
+        self.obstacle.position = targets.obstacle_center
+
+    @property
+    def frames(self) -> int:
+        return self._frames
+
+    def finish(self, path: Path) -> int:
+        """Serialize to ``path``; stop the server. Returns the file size [bytes]."""
+        try:
+            data = self.serializer.serialize()
+            Path(path).write_bytes(data)
+            return len(data)
+        finally:
+            self.close()
+
+    def close(self) -> None:
+        server, self.server = getattr(self, "server", None), None
+        if server is not None:
+            with contextlib.redirect_stdout(io.StringIO()):
+                server.stop()

@@ -1,0 +1,588 @@
+"""Scenario files: a documented JSON format, validation, loading and the built-ins.
+
+A scenario says what to ask of the robot over time, independent of the solver. It is
+one JSON object (see ``app/scenarios/README.md`` for a worked example)::
+
+    {
+      "name": "reach-return",                 # required, str
+      "description": "…",                      # optional, str
+      "duration": 12.0,                        # required, [s] > 0
+      "settings": {"ee_enabled": false},       # optional: PlannerSettings fields except
+                                               #   "solver" (solver-independent overrides)
+      "initial_joints_deg": [10, -50, …],      # optional: n angles [deg], or the string
+                                               #   "singular_path" (the committed path's
+                                               #   start); default: the robot's home
+      "joint_ranges": [                        # optional: range changes at times
+        {"t": 1.0, "joint": "joint4", "range_deg": [0, 118]},
+        {"t": 9.0, "joint": "joint4", "range_deg": "urdf"}   # back to the URDF limits
+      ],
+      "obstacle": {"center": [3, 1.5, 0.5], "radius": 0.25}, # optional, world [m]
+      "segments": [                            # required: the target program
+        {"t": [0, 4], "kind": "line", "to": [-0.2, 0, 0.1]},
+        {"t": [4, 6], "kind": "hold"},
+        …
+      ]
+    }
+
+Segments run in time order and may not overlap; between and after segments the
+targets hold. Each segment starts from where the previous one left the targets.
+Kinds (positions in [m] relative to the *initial* end-effector position, angles in
+[deg], axes are world vectors):
+
+- ``hold``: targets unchanged.
+- ``line``: end-effector target moves to ``to`` (relative to the initial position)
+  with a smooth (cosine) velocity profile over the segment.
+- ``circle``: a circle through the segment's start for the whole segment,
+  ``radius``, ``period`` [s] (at full speed), plane normal ``axis`` (default
+  ``[0, 0, 1]``), initial direction of travel ``start_direction`` (default
+  ``[0, 1, 0]``); the angular speed ramps in and out over ``ramp`` [s] (default 1).
+- ``base_rotation``: base-attitude target turned by ``angle_deg`` about ``axis`` with a
+  smooth profile (end-effector target held).
+- ``singular_path``: the committed target line into the default robot's algorithmic
+  singularity (``urdf/space_robot/algorithmic_singularity.json``), from the segment's
+  start, for the segment's duration; use ``"initial_joints_deg": "singular_path"``.
+- ``wander``: a seeded smooth random walk around the segment's start: per axis a sum
+  of ``components`` (default 3) sinusoids with amplitudes summing to ``amplitude``
+  (a number or one per axis) and periods in ``[period_min, period_max]`` [s]
+  (default 3 … 8), faded in and out over ``ramp`` [s] (default 1); ``seed`` (int).
+
+Every field is checked; a bad one raises :class:`ScenarioError` naming the file and
+the field, e.g. ``scenario 'x.json': segments[2].kind: unknown kind 'spiral' (expected
+one of …)``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pinocchio as pin
+
+from space_teleop.planner.errors import SpaceTeleopError
+from space_teleop.planner.model import RobotModel
+from space_teleop.planner.types import PlannerSettings, Targets
+
+SCENARIO_DIR = Path(__file__).parent / "scenarios"
+
+# Built-in scenarios, in the issue's order: name -> file in SCENARIO_DIR.
+BUILTIN: tuple[str, ...] = (
+    "reach-return",
+    "circle",
+    "joint-limits",
+    "singularity",
+    "base-reorientation",
+    "clearance-wander",
+)
+
+SEGMENT_KINDS = ("hold", "line", "circle", "base_rotation", "singular_path", "wander")
+
+_TOP_FIELDS = {
+    "name",
+    "description",
+    "duration",
+    "settings",
+    "initial_joints_deg",
+    "joint_ranges",
+    "obstacle",
+    "segments",
+}
+_SEGMENT_FIELDS: dict[str, set[str]] = {
+    "hold": set(),
+    "line": {"to"},
+    "circle": {"radius", "period", "axis", "start_direction", "ramp"},
+    "base_rotation": {"axis", "angle_deg"},
+    "singular_path": set(),
+    "wander": {"seed", "amplitude", "components", "period_min", "period_max", "ramp"},
+}
+_SETTING_FIELDS = {f.name: f for f in dataclasses.fields(PlannerSettings) if f.name != "solver"}
+
+
+class ScenarioError(SpaceTeleopError, ValueError):
+    """A scenario file is missing, unreadable or has a bad field."""
+
+
+@dataclasses.dataclass(frozen=True)
+class Segment:
+    """One piece of the target program, active for ``t0 ≤ t < t1`` [s]."""
+
+    kind: str
+    t0: float
+    t1: float
+    params: dict[str, Any]
+
+
+@dataclasses.dataclass(frozen=True)
+class JointRangeChange:
+    t: float  # [s]
+    joint: str
+    range_rad: tuple[float, float] | None  # None: back to the URDF limits
+
+
+@dataclasses.dataclass(frozen=True)
+class Scenario:
+    """A validated scenario (see the module docstring for the file format)."""
+
+    name: str
+    description: str
+    duration: float  # [s]
+    settings: dict[str, Any]
+    initial_joints_deg: tuple[float, ...] | str | None
+    joint_ranges: tuple[JointRangeChange, ...]
+    obstacle: tuple[tuple[float, float, float], float] | None  # (center [m], radius [m])
+    segments: tuple[Segment, ...]
+    source: str  # file the scenario came from (for messages)
+
+    def planner_settings(self, solver: str) -> PlannerSettings:
+        return dataclasses.replace(PlannerSettings(solver=solver), **self.settings)
+
+    def initial_theta(self, robot: RobotModel) -> np.ndarray:
+        """Initial joint angles [rad] (validated against the robot)."""
+        init = self.initial_joints_deg
+        if init is None:
+            return robot.theta(robot.q_home())
+        if init == "singular_path":
+            return _singular_path(robot).theta_start.copy()
+        theta = np.radians(np.asarray(init, dtype=float))
+        where = f"scenario '{self.source}': initial_joints_deg"
+        if theta.shape != (robot.n,):
+            raise ScenarioError(f"{where}: {theta.size} angles for a robot with {robot.n} joints")
+        outside = (theta < robot.lower - 1e-9) | (theta > robot.upper + 1e-9)
+        if np.any(outside):
+            i = int(np.flatnonzero(outside)[0])
+            raise ScenarioError(
+                f"{where}[{i}]: {init[i]}° is outside {robot.joint_names[i]}'s limits "
+                f"[{np.degrees(robot.lower[i]):.1f}, {np.degrees(robot.upper[i]):.1f}]°"
+            )
+        return theta
+
+    def check_robot(self, robot: RobotModel) -> None:
+        """Raise :class:`ScenarioError` if the scenario names joints the robot lacks."""
+        self.initial_theta(robot)
+        for i, change in enumerate(self.joint_ranges):
+            where = f"scenario '{self.source}': joint_ranges[{i}]"
+            if change.joint not in robot.joint_names:
+                raise ScenarioError(
+                    f"{where}.joint: unknown joint "
+                    f"'{change.joint}' (robot joints: {', '.join(robot.joint_names)})"
+                )
+            j = robot.joint_names.index(change.joint)
+            if change.range_rad is not None:
+                lo, hi = change.range_rad
+                if lo < robot.lower[j] - 1e-9 or hi > robot.upper[j] + 1e-9:
+                    raise ScenarioError(
+                        f"{where}.range_deg: [{np.degrees(lo):g}, {np.degrees(hi):g}]° is outside "
+                        f"{change.joint}'s URDF limits [{np.degrees(robot.lower[j]):.1f}, "
+                        f"{np.degrees(robot.upper[j]):.1f}]°"
+                    )
+        if any(s.kind == "singular_path" for s in self.segments) and robot.n != 7:
+            raise ScenarioError(
+                f"scenario '{self.source}': segment kind 'singular_path' needs the default robot"
+            )
+
+    def motion(self, robot: RobotModel) -> Callable[[float, Targets], Targets]:
+        """The target program as a loop motion ``f(t, targets at start) -> targets``."""
+        return TargetProgram(self, robot)
+
+
+# ----------------------------------------------------------------------------- loading
+
+
+def builtin_path(name: str) -> Path:
+    return SCENARIO_DIR / f"{name}.json"
+
+
+def resolve(name_or_file: str) -> Path:
+    """A built-in name (or its number 1…6) or a path to a scenario file."""
+    if name_or_file in BUILTIN:
+        return builtin_path(name_or_file)
+    if name_or_file.isdigit() and 1 <= int(name_or_file) <= len(BUILTIN):
+        return builtin_path(BUILTIN[int(name_or_file) - 1])
+    path = Path(name_or_file)
+    if not path.exists():
+        raise ScenarioError(
+            f"scenario '{name_or_file}': no such file, and not a built-in scenario "
+            f"(built-ins: {', '.join(BUILTIN)})"
+        )
+    return path
+
+
+def load_scenario(name_or_file: str) -> Scenario:
+    """Load and validate a built-in scenario or a scenario file."""
+    path = resolve(name_or_file)
+    try:
+        text = path.read_text(encoding="utf-8")
+    except OSError as exc:
+        raise ScenarioError(f"scenario '{path}': cannot read ({exc.strerror})") from None
+    try:
+        raw = json.loads(text)
+    except json.JSONDecodeError as exc:
+        raise ScenarioError(
+            f"scenario '{path.name}': not valid JSON (line {exc.lineno}, column {exc.colno}: "
+            f"{exc.msg})"
+        ) from None
+    return parse_scenario(raw, source=path.name)
+
+
+def load_builtins() -> list[Scenario]:
+    return [load_scenario(name) for name in BUILTIN]
+
+
+# ----------------------------------------------------------------------------- validation
+
+
+class _Checker:
+    def __init__(self, source: str) -> None:
+        self.source = source
+
+    def fail(self, where: str, message: str) -> ScenarioError:
+        return ScenarioError(f"scenario '{self.source}': {where}: {message}")
+
+    def number(self, value: Any, where: str, *, positive: bool = False, min_: float | None = None):
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise self.fail(where, f"expected a number, got {value!r}")
+        value = float(value)
+        if not math.isfinite(value):
+            raise self.fail(where, f"must be finite, got {value!r}")
+        if positive and value <= 0.0:
+            raise self.fail(where, f"must be > 0, got {value:g}")
+        if min_ is not None and value < min_:
+            raise self.fail(where, f"must be ≥ {min_:g}, got {value:g}")
+        return value
+
+    def vector(self, value: Any, where: str, size: int = 3, *, unit: bool = False) -> np.ndarray:
+        if not isinstance(value, list) or len(value) != size:
+            raise self.fail(where, f"expected a list of {size} numbers, got {value!r}")
+        out = np.array([self.number(v, f"{where}[{i}]") for i, v in enumerate(value)])
+        if unit:
+            norm = float(np.linalg.norm(out))
+            if norm < 1e-9:
+                raise self.fail(where, "must be a non-zero vector")
+            out = out / norm
+        return out
+
+    def keys(self, obj: Any, where: str, allowed: set[str], required: set[str]) -> dict:
+        if not isinstance(obj, dict):
+            raise self.fail(where, f"expected an object, got {type(obj).__name__}")
+        for key in obj:
+            if key not in allowed:
+                raise self.fail(
+                    f"{where}.{key}" if where else key,
+                    f"unknown field (expected one of {', '.join(sorted(allowed))})",
+                )
+        for key in sorted(required):
+            if key not in obj:
+                raise self.fail(f"{where}.{key}" if where else key, "missing required field")
+        return obj
+
+
+def parse_scenario(raw: Any, source: str = "<scenario>") -> Scenario:
+    """Validate a decoded scenario object; raise :class:`ScenarioError` naming the field."""
+    c = _Checker(source)
+    if not isinstance(raw, dict):
+        raise ScenarioError(f"scenario '{source}': expected a JSON object at the top level")
+    c.keys(raw, "", _TOP_FIELDS, {"name", "duration", "segments"})
+    name = raw["name"]
+    if not isinstance(name, str) or not name.strip():
+        raise c.fail("name", f"expected a non-empty string, got {name!r}")
+    description = raw.get("description", "")
+    if not isinstance(description, str):
+        raise c.fail("description", f"expected a string, got {description!r}")
+    duration = c.number(raw["duration"], "duration", positive=True)
+
+    if not isinstance(raw.get("settings", {}), dict):
+        raise c.fail("settings", "expected an object of PlannerSettings fields")
+    settings = dict(raw.get("settings", {}))
+    for key, value in settings.items():
+        if key == "solver":
+            raise c.fail("settings.solver", "the solver is chosen per run (--algorithm)")
+        if key not in _SETTING_FIELDS:
+            raise c.fail(
+                f"settings.{key}",
+                f"unknown planner setting (expected one of {', '.join(sorted(_SETTING_FIELDS))})",
+            )
+        default = getattr(PlannerSettings(), key)
+        if isinstance(default, bool):
+            if not isinstance(value, bool):
+                raise c.fail(f"settings.{key}", f"expected true or false, got {value!r}")
+        else:
+            settings[key] = c.number(value, f"settings.{key}", min_=0.0)
+
+    init = raw.get("initial_joints_deg")
+    if init is not None and init != "singular_path":
+        if not isinstance(init, list) or not init:
+            raise c.fail(
+                "initial_joints_deg", f"expected a list of angles or 'singular_path', got {init!r}"
+            )
+        init = tuple(c.number(v, f"initial_joints_deg[{i}]") for i, v in enumerate(init))
+
+    ranges = raw.get("joint_ranges", [])
+    if not isinstance(ranges, list):
+        raise c.fail("joint_ranges", "expected a list")
+    changes = []
+    for i, item in enumerate(ranges):
+        where = f"joint_ranges[{i}]"
+        c.keys(item, where, {"t", "joint", "range_deg"}, {"t", "joint", "range_deg"})
+        t = c.number(item["t"], f"{where}.t", min_=0.0)
+        if not isinstance(item["joint"], str):
+            raise c.fail(f"{where}.joint", f"expected a joint name, got {item['joint']!r}")
+        rng = item["range_deg"]
+        if rng == "urdf":
+            value = None
+        else:
+            lo, hi = c.vector(rng, f"{where}.range_deg", 2)
+            if lo > hi:
+                raise c.fail(f"{where}.range_deg", f"reversed range [{lo:g}, {hi:g}]")
+            value = (math.radians(lo), math.radians(hi))
+        changes.append(JointRangeChange(t, item["joint"], value))
+    changes.sort(key=lambda ch: ch.t)
+
+    obstacle = None
+    if "obstacle" in raw:
+        ob = c.keys(raw["obstacle"], "obstacle", {"center", "radius"}, {"center", "radius"})
+        center = c.vector(ob["center"], "obstacle.center")
+        radius = c.number(ob["radius"], "obstacle.radius", positive=True)
+        obstacle = (tuple(float(x) for x in center), radius)
+
+    segs_raw = raw["segments"]
+    if not isinstance(segs_raw, list) or not segs_raw:
+        raise c.fail("segments", "expected a non-empty list of segments")
+    segments: list[Segment] = []
+    for i, seg in enumerate(segs_raw):
+        segments.append(_parse_segment(c, seg, f"segments[{i}]"))
+    for i in range(1, len(segments)):
+        if segments[i].t0 < segments[i - 1].t1 - 1e-12:
+            raise c.fail(
+                f"segments[{i}].t",
+                f"starts at {segments[i].t0:g} s, before segments[{i - 1}] ends "
+                f"({segments[i - 1].t1:g} s): segments must be in order and not overlap",
+            )
+    return Scenario(
+        name=name,
+        description=description,
+        duration=duration,
+        settings=settings,
+        initial_joints_deg=init,
+        joint_ranges=tuple(changes),
+        obstacle=obstacle,
+        segments=tuple(segments),
+        source=source,
+    )
+
+
+def _parse_segment(c: _Checker, seg: Any, where: str) -> Segment:
+    if not isinstance(seg, dict):
+        raise c.fail(where, f"expected an object, got {type(seg).__name__}")
+    kind = seg.get("kind")
+    if kind not in SEGMENT_KINDS:
+        got = "missing" if kind is None else f"unknown kind {kind!r}"
+        raise c.fail(f"{where}.kind", f"{got} (expected one of {', '.join(SEGMENT_KINDS)})")
+    params_allowed = _SEGMENT_FIELDS[kind]
+    c.keys(seg, where, {"t", "kind"} | params_allowed, {"t"})
+    t = seg["t"]
+    t0, t1 = c.vector(t, f"{where}.t", 2)
+    if t0 < 0 or t1 <= t0:
+        raise c.fail(f"{where}.t", f"expected [start, end] with 0 ≤ start < end, got {t}")
+    p: dict[str, Any] = {}
+    if kind == "line":
+        if "to" not in seg:
+            raise c.fail(f"{where}.to", "missing required field")
+        p["to"] = c.vector(seg["to"], f"{where}.to")
+    elif kind == "circle":
+        for key in ("radius", "period"):
+            if key not in seg:
+                raise c.fail(f"{where}.{key}", "missing required field")
+            p[key] = c.number(seg[key], f"{where}.{key}", positive=True)
+        p["axis"] = c.vector(seg.get("axis", [0, 0, 1]), f"{where}.axis", unit=True)
+        e1 = c.vector(seg.get("start_direction", [0, 1, 0]), f"{where}.start_direction", unit=True)
+        e1 = e1 - p["axis"] * float(p["axis"] @ e1)
+        if np.linalg.norm(e1) < 1e-6:
+            raise c.fail(f"{where}.start_direction", "must not be parallel to axis")
+        p["e1"] = e1 / np.linalg.norm(e1)
+        p["ramp"] = c.number(seg.get("ramp", 1.0), f"{where}.ramp", min_=0.0)
+        if 2 * p["ramp"] > t1 - t0:
+            raise c.fail(f"{where}.ramp", "ramp in + ramp out is longer than the segment")
+    elif kind == "base_rotation":
+        for key in ("axis", "angle_deg"):
+            if key not in seg:
+                raise c.fail(f"{where}.{key}", "missing required field")
+        p["axis"] = c.vector(seg["axis"], f"{where}.axis", unit=True)
+        p["angle"] = math.radians(c.number(seg["angle_deg"], f"{where}.angle_deg"))
+    elif kind == "wander":
+        if "seed" not in seg:
+            raise c.fail(f"{where}.seed", "missing required field")
+        seed = seg["seed"]
+        if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
+            raise c.fail(f"{where}.seed", f"expected a non-negative integer, got {seed!r}")
+        amp = seg.get("amplitude", 0.1)
+        amplitude = (
+            np.full(3, c.number(amp, f"{where}.amplitude", min_=0.0))
+            if not isinstance(amp, list)
+            else np.abs(c.vector(amp, f"{where}.amplitude"))
+        )
+        comps = seg.get("components", 3)
+        if isinstance(comps, bool) or not isinstance(comps, int) or not 1 <= comps <= 10:
+            raise c.fail(f"{where}.components", f"expected an integer 1…10, got {comps!r}")
+        lo = c.number(seg.get("period_min", 3.0), f"{where}.period_min", positive=True)
+        hi = c.number(seg.get("period_max", 8.0), f"{where}.period_max", positive=True)
+        if lo > hi:
+            raise c.fail(f"{where}.period_min", f"{lo:g} > period_max {hi:g}")
+        ramp = c.number(seg.get("ramp", 1.0), f"{where}.ramp", min_=0.0)
+        if 2 * ramp > t1 - t0:
+            raise c.fail(f"{where}.ramp", "ramp in + ramp out is longer than the segment")
+        rng = np.random.default_rng(seed)
+        weights = rng.uniform(0.5, 1.0, size=(3, comps))
+        p["amp"] = amplitude[:, None] * weights / weights.sum(axis=1, keepdims=True)  # (3, k)
+        p["omega"] = 2 * np.pi / rng.uniform(lo, hi, size=(3, comps))  # [rad/s]
+        p["phase"] = rng.uniform(0, 2 * np.pi, size=(3, comps))
+        p["ramp"] = ramp
+    return Segment(kind, float(t0), float(t1), p)
+
+
+# ----------------------------------------------------------------------------- program
+
+
+def _smooth(x: float) -> tuple[float, float]:
+    """Cosine ramp s(x) on [0, 1] and its derivative ds/dx."""
+    x = min(max(x, 0.0), 1.0)
+    return 0.5 * (1.0 - math.cos(math.pi * x)), 0.5 * math.pi * math.sin(math.pi * x)
+
+
+def _singular_path(robot: RobotModel):
+    from space_teleop.planner.singularity import load, singular_path
+    from space_teleop.urdf import DEFAULT_URDF_DIR
+
+    return singular_path(robot, load(DEFAULT_URDF_DIR / "algorithmic_singularity.json"))
+
+
+class TargetProgram:
+    """The scenario's segments as a motion ``f(t, start) -> Targets`` (for ``set_motion``).
+
+    Positions are relative to the end-effector target at ``t = 0`` (``start``); each
+    segment begins from the state the previous one ended in, computed once per start.
+    """
+
+    def __init__(self, scenario: Scenario, robot: RobotModel) -> None:
+        self.scenario = scenario
+        self.segments = scenario.segments
+        self._velocity = None
+        if any(s.kind == "singular_path" for s in self.segments):
+            self._velocity = _singular_path(robot).velocity
+        self._cache_key: int | None = None
+        self._starts: list[tuple[np.ndarray, np.ndarray]] = []
+        self._end: tuple[np.ndarray, np.ndarray] = (np.zeros(3), np.eye(3))
+
+    def _prepare(self, start: Targets) -> None:
+        key = id(start)
+        if key == self._cache_key:
+            return
+        p, R = np.zeros(3), start.R_world_base.copy()
+        self._starts = []
+        for seg in self.segments:
+            self._starts.append((p.copy(), R.copy()))
+            p, R, _, _ = self._evaluate(seg, seg.t1 - seg.t0, p, R)
+        self._end = (p, R)
+        self._cache_key = key
+
+    def _evaluate(
+        self, seg: Segment, tau: float, p0: np.ndarray, R0: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """(offset [m], R_world_base, v_ref [m/s], ω_ref [rad/s]) at ``tau`` into ``seg``."""
+        T = seg.t1 - seg.t0
+        tau = min(max(tau, 0.0), T)
+        zero = np.zeros(3)
+        k = seg.kind
+        if k == "hold":
+            return p0, R0, zero, zero
+        if k == "line":
+            s, ds = _smooth(tau / T)
+            delta = seg.params["to"] - p0
+            return p0 + s * delta, R0, (ds / T) * delta, zero
+        if k == "base_rotation":
+            s, ds = _smooth(tau / T)
+            axis, angle = seg.params["axis"], seg.params["angle"]
+            return p0, pin.exp3(s * angle * axis) @ R0, zero, (ds / T) * angle * axis
+        if k == "singular_path":
+            assert self._velocity is not None
+            return p0 + self._velocity * tau, R0, self._velocity.copy(), zero
+        if k == "circle":
+            return self._circle(seg, tau, T, p0, R0)
+        if k == "wander":
+            pr = seg.params
+            env, denv = _envelope(tau, T, pr["ramp"])
+            arg = pr["omega"] * tau + pr["phase"]
+            base = pr["amp"] * np.sin(pr["phase"])
+            f = (pr["amp"] * np.sin(arg)).sum(axis=1) - base.sum(axis=1)
+            df = (pr["amp"] * pr["omega"] * np.cos(arg)).sum(axis=1)
+            return p0 + env * f, R0, denv * f + env * df, zero
+        raise AssertionError(k)
+
+    def _circle(self, seg: Segment, tau: float, T: float, p0: np.ndarray, R0: np.ndarray):
+        pr = seg.params
+        w = 2 * np.pi / pr["period"]  # [rad/s] at full speed
+        ramp = pr["ramp"]
+        # Phase φ(τ): speed ramps 0 → w over `ramp`, holds, ramps back to 0 at the end
+        # (so the end effector comes to rest where the phase has got to).
+        phi, dphi = _ramped_phase(tau, T, ramp, w)
+        e1, axis = pr["e1"], pr["axis"]
+        e2 = np.cross(e1, axis)  # the circle bends toward −e2 ... centre at p0 − r e2
+        r = pr["radius"]
+        offset = r * (math.sin(phi) * e1 + (math.cos(phi) - 1.0) * e2)
+        vel = r * dphi * (math.cos(phi) * e1 - math.sin(phi) * e2)
+        return p0 + offset, R0, vel, np.zeros(3)
+
+    def __call__(self, t: float, start: Targets) -> Targets:
+        self._prepare(start)
+        p, R, v, w = self._end[0], self._end[1], np.zeros(3), np.zeros(3)
+        for seg, (p0, R0) in zip(self.segments, self._starts, strict=True):
+            if t < seg.t0:
+                p, R = p0, R0
+                break
+            if t < seg.t1:
+                p, R, v, w = self._evaluate(seg, t - seg.t0, p0, R0)
+                break
+        out = start.copy()
+        out.p_world_ee = start.p_world_ee + p
+        out.v_ref_world_ee = np.asarray(v, dtype=float)
+        out.R_world_base = R
+        out.omega_ref_world = np.asarray(w, dtype=float)
+        return out
+
+
+def _envelope(tau: float, T: float, ramp: float) -> tuple[float, float]:
+    """1 in the middle of the segment, smooth 0 → 1 → 0 over ``ramp`` at both ends."""
+    if ramp <= 0:
+        return 1.0, 0.0
+    if tau < ramp:
+        s, ds = _smooth(tau / ramp)
+        return s, ds / ramp
+    if tau > T - ramp:
+        s, ds = _smooth((T - tau) / ramp)
+        return s, -ds / ramp
+    return 1.0, 0.0
+
+
+def _ramped_phase(tau: float, T: float, ramp: float, w: float) -> tuple[float, float]:
+    """Phase and rate for a speed profile w·envelope(τ) (integrated in closed form)."""
+    if ramp <= 0:
+        return w * tau, w
+
+    # ∫ smooth(x/ramp) dx from 0 to a = a/2 − ramp/(2π) sin(π a / ramp)
+    def ramp_integral(a: float) -> float:
+        a = min(max(a, 0.0), ramp)
+        return 0.5 * a - ramp / (2 * math.pi) * math.sin(math.pi * a / ramp)
+
+    env, _ = _envelope(tau, T, ramp)
+    if tau <= ramp:
+        return w * ramp_integral(tau), w * env
+    phase = w * ramp_integral(ramp)
+    middle_end = max(T - ramp, ramp)
+    phase += w * (min(tau, middle_end) - ramp)
+    if tau > middle_end:
+        # mirror of the ramp-in: ∫ from middle_end to tau = I(ramp) − I(ramp − (tau − me))
+        phase += w * (ramp_integral(ramp) - ramp_integral(ramp - (tau - middle_end)))
+    return phase, w * env

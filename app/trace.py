@@ -1,0 +1,254 @@
+"""Traces of headless runs: per-step rows, ``trace.csv``, ``summary.json`` metrics, plots.
+
+A row describes the state at time ``t`` *and* the command issued there: ``q`` at
+``t``, the planner's result computed from that ``q`` (errors, activations) and the
+joint velocity it commanded, held until the next step. Every number comes from the
+loop's snapshot (the planner's :class:`StepResult`); only the end-effector pose is
+forward kinematics of the recorded ``q``.
+"""
+
+from __future__ import annotations
+
+import csv
+import re
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pinocchio as pin
+
+from space_teleop.planner.lie import quat_wxyz_from_matrix
+from space_teleop.planner.model import RobotModel
+from space_teleop.planner.types import StepResult, Targets
+
+VIOLATION_TOL = 1e-9  # [rad] method §10
+
+
+def column_token(name: str) -> str:
+    """A constraint name as a CSV token: 'link3–base clearance' → 'link3_base_clearance'."""
+    return re.sub(r"[^0-9A-Za-z]+", "_", name).strip("_")
+
+
+class TraceRecorder:
+    """Collects rows in preallocated arrays (fast) and writes them as CSV."""
+
+    def __init__(self, robot: RobotModel, constraint_names: tuple[str, ...], capacity: int):
+        self.robot = robot
+        self.constraint_names = tuple(constraint_names)
+        self._index = {name: i for i, name in enumerate(self.constraint_names)}
+        self._data = robot.model.createData()
+        n, m = robot.n, len(self.constraint_names)
+        cap = max(int(capacity), 1)
+        self.t = np.zeros(cap)
+        self.q = np.zeros((cap, robot.nq))
+        self.dq = np.zeros((cap, n))
+        self.ee = np.zeros((cap, 7))  # position, quaternion wxyz
+        self.target = np.zeros((cap, 3))
+        self.att_deg = np.zeros(cap)
+        self.ee_mm = np.zeros(cap)
+        self.momentum = np.zeros(cap)
+        self.act = np.zeros((cap, m))
+        self.lower = np.zeros((cap, n))
+        self.upper = np.zeros((cap, n))
+        self.hard_stage = np.zeros(cap, dtype=bool)
+        self.out_of_reach = np.zeros(cap, dtype=bool)
+        self.count = 0
+
+    def append(
+        self,
+        t: float,
+        q: np.ndarray,
+        dtheta: np.ndarray,
+        result: StepResult | None,
+        targets: Targets,
+        momentum_residual: float,
+        lower: np.ndarray,
+        upper: np.ndarray,
+    ) -> None:
+        k = self.count
+        if k >= len(self.t):
+            raise IndexError("trace capacity exceeded")
+        robot = self.robot
+        self.t[k] = t
+        self.q[k] = q
+        self.dq[k] = dtheta
+        pin.forwardKinematics(robot.model, self._data, q)
+        T = pin.updateFramePlacement(robot.model, self._data, robot.ee_frame_id)
+        self.ee[k, :3] = T.translation
+        self.ee[k, 3:] = quat_wxyz_from_matrix(T.rotation)
+        self.target[k] = targets.p_world_ee
+        self.momentum[k] = momentum_residual
+        self.lower[k] = lower
+        self.upper[k] = upper
+        if result is not None:
+            self.att_deg[k] = np.degrees(np.linalg.norm(result.attitude_error))
+            self.ee_mm[k] = 1e3 * np.linalg.norm(result.ee_position_error)
+            c = result.constraints
+            if c.names == self.constraint_names:
+                self.act[k] = c.activation
+            else:
+                for name, h in zip(c.names, c.activation, strict=True):
+                    i = self._index.get(name)
+                    if i is not None:
+                        self.act[k, i] = h
+            self.hard_stage[k] = result.hard_stage_engaged
+            self.out_of_reach[k] = result.ee_out_of_reach
+        self.count += 1
+
+    # ------------------------------------------------------------------ columns
+
+    def columns(self) -> list[str]:
+        names = self.robot.joint_names
+        cols = ["t"]
+        cols += [f"base_pos_{a}" for a in "xyz"] + [f"base_quat_{a}" for a in "wxyz"]
+        cols += [f"q_{j}" for j in names] + [f"dq_{j}" for j in names]
+        cols += [f"ee_pos_{a}" for a in "xyz"] + [f"ee_quat_{a}" for a in "wxyz"]
+        cols += [f"target_pos_{a}" for a in "xyz"]
+        cols += ["attitude_err_deg", "ee_pos_err_mm", "momentum_residual"]
+        cols += [f"act_{column_token(c)}" for c in self.constraint_names]
+        return cols
+
+    def matrix(self) -> np.ndarray:
+        """All rows as one float array, in :meth:`columns` order."""
+        k, robot = self.count, self.robot
+        q = self.q[:k]
+        theta = np.stack([robot.theta(qi) for qi in q]) if k else np.zeros((0, robot.n))
+        base_quat = q[:, [6, 3, 4, 5]]  # pinocchio stores x y z w; the trace writes w x y z
+        parts = [
+            self.t[:k, None],
+            q[:, :3],
+            base_quat,
+            theta,
+            self.dq[:k],
+            self.ee[:k],
+            self.target[:k],
+            self.att_deg[:k, None],
+            self.ee_mm[:k, None],
+            self.momentum[:k, None],
+            self.act[:k],
+        ]
+        return np.hstack(parts)
+
+    def write_csv(self, path: Path) -> None:
+        """Write with ``repr`` precision (17 significant digits: finite differences work)."""
+        data = self.matrix()
+        with open(path, "w", newline="") as f:
+            f.write(",".join(self.columns()) + "\n")
+            for row in data:
+                f.write(",".join(map(repr, row.tolist())) + "\n")
+
+    # ------------------------------------------------------------------ metrics
+
+    def summary(self) -> dict[str, Any]:
+        """The run's metrics (method §10); JSON-ready."""
+        k, robot = self.count, self.robot
+        theta = np.stack([robot.theta(qi) for qi in self.q[:k]])
+        below = self.lower[:k] - theta
+        above = theta - self.upper[:k]
+        excess = np.maximum(below, above)  # (k, n) > 0 outside [lower, upper]
+        violating = excess > VIOLATION_TOL
+        speed = np.linalg.norm(self.dq[:k], axis=1)
+        active = self.act[:k] > 0.0
+        transitions = int(np.count_nonzero(active[1:] != active[:-1])) if k > 1 else 0
+        transitions_by_kind: dict[str, int] = {}
+        if k > 1:
+            flips = np.count_nonzero(active[1:] != active[:-1], axis=0)
+            for name, f in zip(self.constraint_names, flips, strict=True):
+                kind = _kind_of(name)
+                transitions_by_kind[kind] = transitions_by_kind.get(kind, 0) + int(f)
+        active_fraction = {
+            kind: float(np.mean(active[:, idx].any(axis=1))) if idx and k else 0.0
+            for kind, idx in self._kind_indices().items()
+        }
+        step_change = np.linalg.norm(np.diff(self.dq[:k], axis=0), axis=1) if k > 1 else [0.0]
+        worst = float(np.degrees(excess.max())) if violating.any() else 0.0
+        ratio = np.abs(self.dq[:k]) / robot.velocity_limit
+        return {
+            "steps_recorded": int(k),
+            "attitude_err_deg": {
+                "max": float(self.att_deg[:k].max()),
+                "rms": _rms(self.att_deg[:k]),
+                "final": float(self.att_deg[k - 1]),
+            },
+            "ee_pos_err_mm": {
+                "max": float(self.ee_mm[:k].max()),
+                "rms": _rms(self.ee_mm[:k]),
+                "final": float(self.ee_mm[k - 1]),
+            },
+            "joint_limit_violations": {
+                "count": int(np.count_nonzero(violating)),  # (sample, joint) pairs
+                "samples": int(np.count_nonzero(violating.any(axis=1))),
+                "worst_deg": worst,
+                "tolerance_rad": VIOLATION_TOL,
+            },
+            "max_dtheta_norm": float(speed.max()),  # [rad/s]
+            "max_speed_ratio": float(ratio.max()),  # max |θ̇_i| / v_max,i
+            "max_dtheta_step_change": float(np.max(step_change)),  # [rad/s] smoothness
+            "constraint_transitions": transitions,
+            "constraint_transitions_by_kind": transitions_by_kind,
+            "active_fraction_by_kind": active_fraction,  # share of samples with any row h > 0
+            "max_momentum_residual": float(self.momentum[:k].max()),  # ‖h − h0‖ [N s]
+            "hard_stage_engaged_steps": int(np.count_nonzero(self.hard_stage[:k])),
+            "out_of_reach_steps": int(np.count_nonzero(self.out_of_reach[:k])),
+        }
+
+    def _kind_indices(self) -> dict[str, list[int]]:
+        kinds: dict[str, list[int]] = {"joint_position": [], "joint_velocity": [], "clearance": []}
+        for i, name in enumerate(self.constraint_names):
+            kinds.setdefault(_kind_of(name), []).append(i)
+        return kinds
+
+    # ------------------------------------------------------------------ plots
+
+    def write_plots(self, path: Path, title: str) -> None:
+        """The GUI's five curves, stacked vs t (matplotlib, Agg backend)."""
+        import matplotlib
+
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+
+        k = self.count
+        t = self.t[:k]
+        kinds = self._kind_indices()
+        fig, axes = plt.subplots(5, 1, figsize=(8, 10), sharex=True, constrained_layout=True)
+        axes[0].plot(t, self.att_deg[:k], color="C0")
+        axes[0].set_ylabel("base attitude\nerror [deg]")
+        axes[1].plot(t, self.ee_mm[:k], color="C1")
+        axes[1].set_ylabel("end-effector\nerror [mm]")
+        for kind, idx in kinds.items():
+            level = self.act[:k, idx].max(axis=1) if idx else np.zeros(k)
+            axes[2].plot(t, level, label=kind.replace("_", " "))
+        axes[2].set_ylabel("activation\n(max per kind)")
+        axes[2].set_ylim(-0.05, 1.05)
+        axes[2].legend(loc="upper right", fontsize=8)
+        axes[3].plot(t, np.linalg.norm(self.dq[:k], axis=1), color="C3")
+        axes[3].set_ylabel("‖θ̇‖ [rad/s]")
+        axes[4].semilogy(t, np.maximum(self.momentum[:k], 1e-18), color="C4")
+        axes[4].set_ylabel("momentum\nresidual [N s]")
+        axes[4].set_xlabel("t [s]")
+        for ax in axes:
+            ax.grid(alpha=0.3)
+        fig.suptitle(title)
+        fig.savefig(path, dpi=90)
+        plt.close(fig)
+
+
+def _kind_of(name: str) -> str:
+    if name.endswith("clearance"):
+        return "clearance"
+    if name.endswith("speed"):
+        return "joint_velocity"
+    return "joint_position"
+
+
+def _rms(x: np.ndarray) -> float:
+    return float(np.sqrt(np.mean(np.square(x)))) if len(x) else 0.0
+
+
+def read_csv(path: Path) -> tuple[list[str], np.ndarray]:
+    """(columns, rows) of a trace file, parsed back to float64."""
+    with open(path, newline="") as f:
+        reader = csv.reader(f)
+        header = next(reader)
+        rows = np.array([[float(x) for x in row] for row in reader], dtype=float)
+    return header, rows

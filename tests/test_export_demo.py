@@ -1,0 +1,122 @@
+"""The exported static demo plays in headless Chromium from a plain HTTP server."""
+
+from __future__ import annotations
+
+import io
+import shutil
+import socket
+import subprocess
+import sys
+import time
+import urllib.request
+from pathlib import Path
+
+import pytest
+
+from space_teleop.app.cli import main
+from space_teleop.app.export_demo import RECORDING
+
+COMMITTED = Path(__file__).resolve().parents[1] / "static" / "demo"
+CHROMIUM = shutil.which("chromium") or "/usr/bin/chromium"
+CHROMIUM_ARGS = [
+    "--headless",
+    "--no-sandbox",
+    "--disable-gpu",
+    "--disable-background-networking",
+    "--disable-component-update",
+    "--disable-sync",
+    "--no-first-run",
+]
+
+
+def free_port() -> int:
+    with socket.socket() as sock:
+        sock.bind(("127.0.0.1", 0))
+        return sock.getsockname()[1]
+
+
+@pytest.fixture(scope="module")
+def demo_dir(tmp_path_factory) -> Path:
+    out = tmp_path_factory.mktemp("demo") / "site"
+    args = ["export-demo", "--scenario", "circle", "--duration", "4", "--rate", "250"]
+    assert main([*args, "--fps", "15", "--out", str(out)]) == 0
+    return out
+
+
+def test_demo_files(demo_dir: Path):
+    names = sorted(p.name for p in demo_dir.iterdir())
+    assert names == ["demo.json", "index.html", RECORDING]
+    html = (demo_dir / "index.html").read_text()
+    assert "playbackPath=recording.viser" in html
+    assert sum(p.stat().st_size for p in demo_dir.iterdir()) < 3e6
+
+
+def _screenshots(directory: Path) -> tuple[bytes, bytes, str, list[str]]:
+    """Serve ``directory`` with ``python -m http.server``; two screenshots 1.5 s apart."""
+    sync_api = pytest.importorskip("playwright.sync_api")
+    port = free_port()
+    server = subprocess.Popen(
+        [sys.executable, "-m", "http.server", str(port), "--bind", "127.0.0.1"],
+        cwd=directory,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+    )
+    try:
+        url = f"http://127.0.0.1:{port}/"
+        deadline = time.monotonic() + 10
+        while True:
+            try:
+                urllib.request.urlopen(url, timeout=1).close()
+                break
+            except OSError:
+                if time.monotonic() > deadline:
+                    raise
+                time.sleep(0.1)
+        with sync_api.sync_playwright() as pw:
+            browser = pw.chromium.launch(executable_path=CHROMIUM, args=CHROMIUM_ARGS)
+            try:
+                page = browser.new_page(viewport={"width": 800, "height": 600})
+                errors: list[str] = []
+                page.on("pageerror", lambda exc: errors.append(str(exc)))
+                page.goto(url)
+                page.wait_for_selector("canvas", timeout=30_000)
+                page.wait_for_timeout(2500)
+                first = page.screenshot()
+                page.wait_for_timeout(1500)
+                second = page.screenshot()
+                return first, second, page.url, errors
+            finally:
+                browser.close()
+    finally:
+        server.terminate()
+        server.wait(10)
+
+
+def _assert_moving(first: bytes, second: bytes) -> None:
+    from PIL import Image, ImageChops
+
+    # The 3D view only: below the notification toast, above the playback bar (whose
+    # time label changes anyway).
+    a = Image.open(io.BytesIO(first)).convert("RGB").crop((0, 160, 800, 540))
+    b = Image.open(io.BytesIO(second)).convert("RGB").crop((0, 160, 800, 540))
+    assert ImageChops.difference(a, b).getbbox() is not None, "identical: the robot is not moving"
+
+
+needs_chromium = pytest.mark.skipif(not Path(CHROMIUM).exists(), reason="chromium not installed")
+
+
+@needs_chromium
+def test_demo_plays_in_a_browser(demo_dir: Path):
+    first, second, url, errors = _screenshots(demo_dir)
+    assert "playbackPath=recording.viser" in url
+    assert not errors, errors
+    _assert_moving(first, second)
+
+
+@needs_chromium
+@pytest.mark.skipif(not COMMITTED.exists(), reason="no committed demo")
+def test_committed_demo_plays():
+    assert sum(p.stat().st_size for p in COMMITTED.iterdir()) < 3e6
+    first, second, _, errors = _screenshots(COMMITTED)
+    assert not errors, errors
+    _assert_moving(first, second)
