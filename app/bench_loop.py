@@ -15,31 +15,14 @@ from __future__ import annotations
 
 import argparse
 import os
-import socket
 import stat
 import sys
 import tempfile
 import time
 from pathlib import Path
 
+from space_teleop.app.headless import CHROMIUM, CHROMIUM_ARGS, free_port
 from space_teleop.app.server import Sandbox
-
-CHROMIUM = "/usr/bin/chromium"
-CHROMIUM_ARGS = [
-    "--headless",
-    "--no-sandbox",
-    "--disable-gpu",
-    "--disable-background-networking",
-    "--disable-component-update",
-    "--disable-sync",
-    "--no-first-run",
-]
-
-
-def free_port() -> int:
-    with socket.socket() as sock:
-        sock.bind(("127.0.0.1", 0))
-        return sock.getsockname()[1]
 
 
 def low_priority_browser(executable: str, pin_to_last_cpu: bool = False) -> str:

@@ -7,8 +7,6 @@ is only the input device, as it is for a person.
 from __future__ import annotations
 
 import io
-import shutil
-import socket
 import time
 from collections.abc import Callable, Iterator
 from pathlib import Path
@@ -17,27 +15,11 @@ import numpy as np
 import playwright.sync_api as playwright_sync
 import pytest
 
+from space_teleop.app.headless import CHROMIUM, CHROMIUM_ARGS, free_port
 from space_teleop.app.server import Sandbox
 from space_teleop.planner.model import RobotModel
 
-# Browser tests need Debian's chromium (README test command installs it): no skip.
-CHROMIUM = shutil.which("chromium") or "/usr/bin/chromium"
-CHROMIUM_ARGS = [
-    "--headless",
-    "--no-sandbox",
-    "--disable-gpu",
-    "--disable-background-networking",
-    "--disable-component-update",
-    "--disable-sync",
-    "--no-first-run",
-]
 SCREENSHOT = Path(__file__).resolve().parents[1] / "static" / "screenshot.png"
-
-
-def free_port() -> int:
-    with socket.socket() as sock:
-        sock.bind(("127.0.0.1", 0))
-        return sock.getsockname()[1]
 
 
 def wait_for(condition: Callable[[], bool], timeout: float = 10.0, what: str = "") -> None:

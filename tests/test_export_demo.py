@@ -3,8 +3,6 @@
 from __future__ import annotations
 
 import io
-import shutil
-import socket
 import subprocess
 import sys
 import time
@@ -15,24 +13,9 @@ import pytest
 
 from space_teleop.app.cli import main
 from space_teleop.app.export_demo import RECORDING
+from space_teleop.app.headless import CHROMIUM, CHROMIUM_ARGS, free_port
 
 COMMITTED = Path(__file__).resolve().parents[1] / "static" / "demo"
-CHROMIUM = shutil.which("chromium") or "/usr/bin/chromium"
-CHROMIUM_ARGS = [
-    "--headless",
-    "--no-sandbox",
-    "--disable-gpu",
-    "--disable-background-networking",
-    "--disable-component-update",
-    "--disable-sync",
-    "--no-first-run",
-]
-
-
-def free_port() -> int:
-    with socket.socket() as sock:
-        sock.bind(("127.0.0.1", 0))
-        return sock.getsockname()[1]
 
 
 @pytest.fixture(scope="module")
@@ -53,7 +36,8 @@ def test_demo_files(demo_dir: Path):
 
 def _screenshots(directory: Path) -> tuple[bytes, bytes, str, list[str]]:
     """Serve ``directory`` with ``python -m http.server``; two screenshots 1.5 s apart."""
-    sync_api = pytest.importorskip("playwright.sync_api")
+    import playwright.sync_api as sync_api
+
     port = free_port()
     server = subprocess.Popen(
         [sys.executable, "-m", "http.server", str(port), "--bind", "127.0.0.1"],
@@ -102,10 +86,6 @@ def _assert_moving(first: bytes, second: bytes) -> None:
     assert ImageChops.difference(a, b).getbbox() is not None, "identical: the robot is not moving"
 
 
-needs_chromium = pytest.mark.skipif(not Path(CHROMIUM).exists(), reason="chromium not installed")
-
-
-@needs_chromium
 def test_demo_plays_in_a_browser(demo_dir: Path):
     first, second, url, errors = _screenshots(demo_dir)
     assert "playbackPath=recording.viser" in url
@@ -113,8 +93,6 @@ def test_demo_plays_in_a_browser(demo_dir: Path):
     _assert_moving(first, second)
 
 
-@needs_chromium
-@pytest.mark.skipif(not COMMITTED.exists(), reason="no committed demo")
 def test_committed_demo_plays():
     assert sum(p.stat().st_size for p in COMMITTED.iterdir()) < 3e6
     first, second, _, errors = _screenshots(COMMITTED)

@@ -16,14 +16,9 @@ from fake_planner import fake_factory
 from space_teleop.app.cli import build_parser
 from space_teleop.app.errors import AppError, PortInUse
 from space_teleop.app.gui import Roles
+from space_teleop.app.headless import free_port
 from space_teleop.app.server import Sandbox, add_arguments, check_port_free, load_robot
 from space_teleop.planner.model import RobotModel
-
-
-def free_port() -> int:
-    with socket.socket() as sock:
-        sock.bind(("127.0.0.1", 0))
-        return sock.getsockname()[1]
 
 
 def listening_addresses(port: int) -> set[str]:
