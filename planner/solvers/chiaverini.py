@@ -9,7 +9,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..kinematics import thin_svd
-from .common import Problem, damped_apply, ee_damping, primary_damped
+from .common import Problem, damped_apply, primary_damped, variable_damping
 
 
 def solve(problem: Problem) -> np.ndarray:
@@ -18,7 +18,9 @@ def solve(problem: Problem) -> np.ndarray:
     if problem.J_ee.shape[0] == 0:
         return dtheta_1
     U, sigma, Vt = thin_svd(problem.J_ee)
-    lambda2 = s.damping_min**2 + ee_damping(problem)
+    lambda2 = s.damping_min**2 + variable_damping(
+        float(sigma[-1]), s.damping_epsilon_ee, s.damping_max_ee
+    )
     dtheta_2 = damped_apply(U, sigma, Vt, problem.rate_ee, lambda2)
     if not problem.attitude_enabled:
         return dtheta_2

@@ -14,9 +14,13 @@ from .common import Problem, pinv_apply
 
 def solve(problem: Problem) -> np.ndarray:
     kin = problem.kin
-    dtheta_1 = pinv_apply(problem.J_att, problem.rate_att) if problem.attitude_enabled else 0.0
+    n = kin.P.shape[0]
+    if problem.attitude_enabled:
+        dtheta_1 = pinv_apply(problem.J_att, problem.rate_att)
+        P = kin.P
+    else:
+        dtheta_1, P = np.zeros(n), np.eye(n)
     if problem.J_ee.shape[0] == 0:
-        return np.asarray(dtheta_1) + np.zeros(kin.P.shape[0])
-    P = kin.P if problem.attitude_enabled else np.eye(kin.P.shape[0])
+        return dtheta_1
     residual = problem.rate_ee - problem.J_ee @ dtheta_1
     return dtheta_1 + pinv_apply(problem.J_ee @ P, residual)
