@@ -14,6 +14,7 @@ from collections.abc import Callable
 import numpy as np
 import pinocchio as pin
 
+from .kinematics import solve_square
 from .model import RobotModel
 
 JointVelocity = np.ndarray | Callable[[float, np.ndarray], np.ndarray]
@@ -31,36 +32,42 @@ class Simulator:
     def base_twist(self, q: np.ndarray, dtheta: np.ndarray) -> np.ndarray:
         """(6,) base twist (base frame) that keeps momentum at ``h0`` for joint speeds θ̇."""
         A_G = pin.computeCentroidalMap(self.robot.model, self._data, q)
-        return np.linalg.solve(A_G[:, :6], self.h0 - A_G[:, 6:] @ dtheta)
+        return solve_square(A_G[:, :6], self.h0 - A_G[:, 6:] @ dtheta)
 
     def velocity(self, q: np.ndarray, dtheta: np.ndarray) -> np.ndarray:
         """(nv,) generalised velocity ``v = (v_base, θ̇)``."""
         return np.concatenate((self.base_twist(q, dtheta), dtheta))
 
-    def _tangent_rate(self, q_k: np.ndarray, u: np.ndarray, dtheta: np.ndarray) -> np.ndarray:
-        """``u̇`` at ``q_k ⊕ u``: base part ``Jexp6(u_b)⁻¹ v_b``, joint part θ̇."""
+    def _tangent_rate(
+        self, q_k: np.ndarray, u: np.ndarray | None, dtheta: np.ndarray
+    ) -> np.ndarray:
+        """``u̇`` at ``q_k ⊕ u``: base part ``Jexp6(u_b)⁻¹ v_b``, joint part θ̇ (u=None: 0)."""
         model = self.robot.model
-        q = pin.integrate(model, q_k, u)
+        first_stage = u is None  # u = 0: q = q_k and Jexp6(0) = I
+        q = q_k if first_stage else pin.integrate(model, q_k, u)
         A_G = pin.computeCentroidalMap(model, self._data, q)
         rhs = self.h0 - A_G[:, 6:] @ dtheta
         # v_b = A_b⁻¹ rhs and u̇_b = Jexp6⁻¹ v_b, in one solve.
-        du_b = np.linalg.solve(A_G[:, :6] @ pin.Jexp6(u[:6]), rhs)
-        return np.concatenate((du_b, dtheta))
+        A_b = A_G[:, :6] if first_stage else A_G[:, :6] @ pin.Jexp6(u[:6])
+        out = np.empty(model.nv)
+        out[:6] = solve_square(A_b, rhs)
+        out[6:] = dtheta
+        return out
 
     def step(self, q: np.ndarray, dtheta: JointVelocity, dt: float, t: float = 0.0) -> np.ndarray:
         """Configuration after ``dt`` [s] from ``q`` at time ``t`` under joint velocity θ̇."""
         field = dtheta if callable(dtheta) else None
         model = self.robot.model
-        zero = np.zeros(model.nv)
 
-        def rate(c: float, u: np.ndarray) -> np.ndarray:
+        def rate(c: float, u: np.ndarray | None) -> np.ndarray:
             if field is None:
                 w = dtheta
             else:
-                w = np.asarray(field(t + c * dt, pin.integrate(model, q, u)), dtype=float)
+                qc = q if u is None else pin.integrate(model, q, u)
+                w = np.asarray(field(t + c * dt, qc), dtype=float)
             return self._tangent_rate(q, u, w)
 
-        k1 = rate(0.0, zero)
+        k1 = rate(0.0, None)
         k2 = rate(0.5, 0.5 * dt * k1)
         k3 = rate(0.5, 0.5 * dt * k2)
         k4 = rate(1.0, dt * k3)
