@@ -1,0 +1,55 @@
+"""The installed command: works from any directory, every subcommand answers --help."""
+
+from __future__ import annotations
+
+import json
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from space_teleop.app.cli import SUBCOMMANDS
+
+
+def _run(args: list[str], cwd, timeout: float = 120) -> subprocess.CompletedProcess:
+    return subprocess.run(args, cwd=cwd, capture_output=True, text=True, timeout=timeout)
+
+
+def test_console_script_from_another_directory(tmp_path):
+    """`space-teleop --help` and the default robot work outside the checkout."""
+    beside = Path(sys.executable).parent / "space-teleop"  # a venv's scripts folder
+    exe = str(beside) if beside.exists() else shutil.which("space-teleop")
+    assert exe is not None, "the console script is not installed"
+    proc = _run([exe, "--help"], tmp_path)
+    assert proc.returncode == 0 and "serve" in proc.stdout
+    code = (
+        "from space_teleop.planner.model import default_robot; r = default_robot(); "
+        "print(r.n, r.urdf_path.is_file(), r.ee_frame)"
+    )
+    proc = _run([sys.executable, "-c", code], tmp_path)
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stdout.split() == ["7", "True", "ee"]
+
+
+@pytest.mark.parametrize("command", sorted(SUBCOMMANDS))
+def test_every_subcommand_has_help(command, tmp_path):
+    proc = _run([sys.executable, "-m", "space_teleop.app.cli", command, "--help"], tmp_path)
+    assert proc.returncode == 0, proc.stderr
+    assert "usage:" in proc.stdout
+
+
+def test_bench_json_lists_every_solver(tmp_path):
+    """A short `bench --json` run: figures for every solver and the bare reference."""
+    from space_teleop.planner.planner import SOLVER_NAMES
+
+    args = [sys.executable, "-m", "space_teleop.app.cli", "bench", "--steps", "20", "--json"]
+    proc = _run(args, tmp_path, timeout=300)
+    assert proc.returncode == 0, proc.stderr
+    report = json.loads(proc.stdout)
+    assert set(report["solvers"]) == set(SOLVER_NAMES)
+    for entry in report["solvers"].values():
+        assert entry["median_us"] > 0 and entry["p99_us"] >= entry["median_us"]
+        assert entry["ratio_to_bare"] > 1
+    assert report["bare_kinematics"]["median_us"] > 0
