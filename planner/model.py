@@ -226,12 +226,48 @@ def _check_inertial(link: ET.Element) -> None:
         )
 
 
+MAX_URDF_BYTES = 50_000_000  # a URDF is text; anything larger is not one
+
+
+def _check_masses(model: pin.Model, root: ET.Element, urdf_path: Path) -> None:
+    """Refuse a massless base and a movable joint that moves nothing with mass.
+
+    A link without ``<inertial>`` is massless in pinocchio; that is fine for frames
+    and fixed helpers, but a base or a whole moving subtree without mass is a
+    modelling mistake that would silently change the free-floating dynamics.
+    """
+    root_link = _root_link(root)
+    if model.inertias[1].mass <= 0.0:
+        raise InvalidInertia(
+            f"{urdf_path}: the base (root link '{root_link}') has no mass: give it an <inertial>"
+        )
+    subtree_mass = [inertia.mass for inertia in model.inertias]
+    for jid in range(model.njoints - 1, 1, -1):  # children before parents
+        subtree_mass[model.parents[jid]] += subtree_mass[jid]
+    for jid in range(2, model.njoints):
+        if subtree_mass[jid] <= 0.0:
+            raise InvalidInertia(
+                f"{urdf_path}: joint '{model.names[jid]}' moves no mass (its links have no "
+                "<inertial>): give them their mass properties"
+            )
+
+
+def _root_link(root: ET.Element) -> str:
+    children = {c.get("link") for c in root.iter("child")}
+    links = [link.get("name", "") for link in root.findall("link")]
+    return next((name for name in links if name not in children), "?")
+
+
 def _parse_urdf(path: Path) -> ET.Element:
+    if not path.exists():
+        raise RobotFileNotFound(f"URDF file not found: {path}")
+    if not path.is_file():  # a directory, FIFO or device would block or fail oddly
+        raise RobotFileNotFound(f"cannot read URDF {path}: not a regular file")
+    if path.stat().st_size > MAX_URDF_BYTES:
+        raise MalformedURDF(f"{path}: {path.stat().st_size} bytes is too large for a URDF")
     try:
         text = path.read_text()
-    except FileNotFoundError:
-        raise RobotFileNotFound(f"URDF file not found: {path}") from None
-    except (IsADirectoryError, PermissionError, UnicodeDecodeError) as exc:
+    except (OSError, UnicodeDecodeError) as exc:
         raise RobotFileNotFound(f"cannot read URDF file {path}: {exc}") from None
     try:
         root = ET.fromstring(text)
@@ -359,8 +395,7 @@ def from_urdf(
 
     data = model.createData()
     total_mass = float(sum(inertia.mass for inertia in model.inertias))
-    if model.inertias[1].mass <= 0.0:
-        raise InvalidInertia(f"{urdf_path}: the base (root link) has no mass")
+    _check_masses(model, root, urdf_path)
     joints_t = tuple(joints)
     return RobotModel(
         model=model,

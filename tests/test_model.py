@@ -173,3 +173,35 @@ def test_kinematic_loop(tmp_path):
 def test_errors_share_one_base_class():
     for name in ("RobotFileNotFound", "MalformedURDF", "UnknownFrame", "NoMovableJoint"):
         assert issubclass(getattr(errors, name), errors.SpaceTeleopError)
+
+
+def test_base_without_inertial_is_refused(tmp_path):
+    """A missing <inertial> on the base would silently drop its mass."""
+    with pytest.raises(errors.InvalidInertia, match=r"base \(root link 'base'\) has no mass"):
+        from_urdf(_write(tmp_path, _urdf("", base_inertial="")), "arm")
+
+
+def test_joint_moving_no_mass_is_refused(tmp_path):
+    text = _urdf("").replace(INERTIAL.format(m=1, i=0.1), "")  # the arm link loses its mass
+    with pytest.raises(errors.InvalidInertia, match="joint 'j1' moves no mass"):
+        from_urdf(_write(tmp_path, text), "arm")
+
+
+def test_massless_helper_link_on_a_massive_chain_is_fine(tmp_path):
+    body = '<link name="tip"/><joint name="jt" type="fixed"><parent link="arm"/>'
+    body += '<child link="tip"/></joint>'
+    assert from_urdf(_write(tmp_path, _urdf(body)), "tip").n == 1
+
+
+@pytest.mark.parametrize("kind", ["directory", "fifo"])
+def test_not_a_regular_file_is_refused(tmp_path, kind):
+    """A FIFO would block read_text() forever; a directory fails oddly."""
+    import os
+
+    path = tmp_path / "robot.urdf"
+    if kind == "directory":
+        path.mkdir()
+    else:
+        os.mkfifo(path)
+    with pytest.raises(errors.RobotFileNotFound, match="not a regular file"):
+        from_urdf(path, "ee")
