@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import stat
+from pathlib import Path
+
 from space_teleop.planner.errors import SpaceTeleopError
 
 
@@ -15,3 +18,22 @@ class PortInUse(AppError, OSError):
 
 class LoopError(AppError):
     """The control loop was used wrongly or the planner returned something unusable."""
+
+
+def check_regular_file(path: str | Path, what: str) -> Path:
+    """``path`` if it names a regular file, else :class:`AppError` naming ``what``.
+
+    Reading a FIFO or a device (``/dev/zero``, ``/dev/stdin``) would block or never end,
+    so such paths are refused before anything opens them.
+    """
+    path = Path(path)
+    try:
+        mode = path.stat().st_mode
+    except FileNotFoundError:
+        raise AppError(f"{what} '{path}' does not exist") from None
+    except OSError as exc:
+        raise AppError(f"{what} '{path}': cannot read ({exc.strerror})") from None
+    if not stat.S_ISREG(mode):
+        kind = "a directory" if stat.S_ISDIR(mode) else "not a regular file"
+        raise AppError(f"{what} '{path}' is {kind}")
+    return path

@@ -20,7 +20,7 @@ import viser
 import yourdfpy
 from viser.extras import ViserUrdf
 
-from space_teleop.planner.errors import SpaceTeleopError
+from space_teleop.planner.errors import InvalidTarget, SpaceTeleopError
 from space_teleop.planner.lie import quat_wxyz_from_matrix
 from space_teleop.planner.model import RobotModel
 
@@ -39,6 +39,7 @@ LEGEND = (
     "<span style='color:rgb(220,40,40)'>●</span> at the limit"
 )
 PLOT_SECONDS = 10.0  # [s] of history in the live plots
+NOTICE_SECONDS = 10.0  # [s] a loop notice stays in the status panel
 TRAIL_POINTS = 300
 GHOST_OFF = "off"
 
@@ -153,6 +154,14 @@ class SandboxGui:
         self._last_slow = 0.0
         self._last_plot = 0.0
         self.last_message = ""
+        self._last_client: Any = None  # the client whose command the loop applies next
+        self._notice_seen = 0  # seq of the last loop notice shown
+        self._notice_shown_at = -np.inf
+        self._connect_lock = threading.Lock()
+        self._stale_drags: set[str] = set()  # gizmos dragged across a reset: ignored
+        self.notifications: collections.deque[tuple[int | None, str, str]] = collections.deque(
+            maxlen=50
+        )  # (client id or None for all, title, body) of the latest notifications sent
         self._build_scene()
         self._build_gui()
         server.on_client_connect(self._on_connect)
@@ -253,29 +262,42 @@ class SandboxGui:
             phase = getattr(event, "phase", "update")
             if phase == "start":
                 self._dragging[key] = event.client_id
+                self._stale_drags.discard(key)
             elif phase == "end":
                 self._dragging.pop(key, None)
+                if key in self._stale_drags:  # the drag that a reset interrupted ends
+                    self._stale_drags.discard(key)
+                    self._revert_gizmo(key)
+                    return
             if event.client_id is None:
                 return  # a server-side pose write
             if not self.roles.may_drive(event.client_id):
                 self._dragging.pop(key, None)
-                self._shown.pop(f"gizmo:{key}", None)  # publisher puts it back
+                self._revert_gizmo(key)  # publisher puts it back
                 return
-            R = pin.Quaternion(*_wxyz_normalized(gizmo.wxyz)).toRotationMatrix()
-            if key == "ee":
-                self._command(
-                    event,
-                    self.loop.update_targets,
-                    p_world_ee=np.array(gizmo.position),
-                    R_world_ee=R,
-                )
-                self._last_gui_edit["ee_gizmo"] = time.monotonic()
-            elif key == "base":
-                self._command(event, self.loop.update_targets, R_world_base=R)
+            if key in self._stale_drags:
+                return  # a drag started before a reset: its updates are stale
+
+            def send() -> None:
+                position = _finite_vector(gizmo.position, f"{key} gizmo position")
+                R = pin.Quaternion(*_wxyz_normalized(gizmo.wxyz)).toRotationMatrix()
+                if key == "ee":
+                    self.loop.update_targets(p_world_ee=position, R_world_ee=R)
+                elif key == "base":
+                    self.loop.update_targets(R_world_base=R)
+                else:
+                    self.loop.update_targets(obstacle_center=position)
+
+            if self._command(event, send):
+                if key == "ee":
+                    self._last_gui_edit["ee_gizmo"] = time.monotonic()
             else:
-                self._command(
-                    event, self.loop.update_targets, obstacle_center=np.array(gizmo.position)
-                )
+                self._revert_gizmo(key)
+
+    def _revert_gizmo(self, key: str) -> None:
+        """Forget what the gizmo shows: the publisher writes the loop's targets back."""
+        for suffix in ("", "_wxyz"):
+            self._shown.pop(f"gizmo:{key}{suffix}", None)
 
     # ------------------------------------------------------------------ panel
 
@@ -412,15 +434,43 @@ class SandboxGui:
             self.last_message = f"rejected: {exc}"
             self._notify(event, "Rejected", str(exc))
             return False
+        client = getattr(event, "client", None)
+        if client is not None:
+            self._last_client = client
         return True
 
     def _notify(self, event: Any, title: str, body: str) -> None:
-        client = getattr(event, "client", None)
-        if client is not None:
-            try:
-                client.add_notification(title, body, auto_close_seconds=5.0, color="red")
-            except Exception:  # the client may have just left
-                log.debug("notification to a leaving client failed", exc_info=True)
+        self._notify_client(getattr(event, "client", None), title, body)
+
+    def _notify_client(self, client: Any, title: str, body: str) -> None:
+        """A red notification in ``client``'s browser (``None``: nobody to tell)."""
+        if client is None:
+            return
+        self.notifications.append((client.client_id, title, body))
+        try:
+            client.add_notification(title, body, auto_close_seconds=5.0, color="red")
+        except Exception:  # the client may have just left
+            log.debug("notification to a leaving client failed", exc_info=True)
+
+    def _show_notice(self, snap: Snapshot, now: float) -> None:
+        """Tell the user about a new loop notice: a command rejected in the loop or a
+        failed motion goes to the client that sent the last command (everyone if it
+        left); a planner failure goes to every client."""
+        notice = snap.notice
+        if notice is None or notice.seq <= self._notice_seen:
+            return
+        self._notice_seen = notice.seq
+        self._notice_shown_at = now
+        title = {"planner": "Planner error", "motion": "Motion stopped"}.get(
+            notice.source, "Command rejected"
+        )
+        clients = dict(self.server.get_clients())
+        last = self._last_client
+        caused = notice.source in ("command", "motion")
+        if caused and last is not None and last.client_id in clients:
+            clients = {last.client_id: last}
+        for client in clients.values():
+            self._notify_client(client, title, notice.text)
 
     def _spectator(self, event: Any) -> bool:
         """True if this event must be ignored: a spectator's input (the client is told)
@@ -438,7 +488,8 @@ class SandboxGui:
             if event.client_id is not None:
                 self.algorithm.value = self.loop.snapshot.settings.solver
             return
-        self._command(event, self.loop.set_solver, self.algorithm.value)
+        if not self._command(event, self.loop.set_solver, self.algorithm.value):
+            self.algorithm.value = self.loop.snapshot.settings.solver  # keep the last valid
 
     def _on_pose_task(self, event: viser.GuiEvent) -> None:
         if self._spectator(event):
@@ -457,44 +508,66 @@ class SandboxGui:
             "Step": self.loop.single_step,
             "Reset": self.loop.reset,
         }
-        self._command(event, actions[action])
-        if action == "Reset":
+        if action not in actions:
+            self._notify(event, "Rejected", f"unknown action {action!r}")
+            return
+        if self._command(event, actions[action]) and action == "Reset":
             self._trail.clear()
             self._history.clear()
             self._last_gui_edit.clear()
+            # A drag in progress started from the old targets: ignore it until it ends.
+            self._stale_drags.update(self._dragging)
+            for key in list(self._dragging):
+                self._revert_gizmo(key)
 
     def _on_ee_position(self, event: viser.GuiEvent) -> None:
         if self._spectator(event):
             self._shown.pop("ee_position", None)
             return
-        # Components the user did not touch keep their exact value (the field rounds).
         typed = np.array(event.target.value, dtype=float)
-        shown = self._shown.get("ee_position")
-        target = self.loop.snapshot.targets.p_world_ee.copy()
-        if shown is not None:
-            changed = np.abs(typed - np.asarray(shown, dtype=float)) > 1e-9
-            target[changed] = typed[changed]
-        else:
-            target = typed
-        if self._command(event, self.loop.update_targets, p_world_ee=target):
+
+        def send() -> None:
+            # Components the user did not touch keep their exact value (the field rounds).
+            _finite_vector(typed, "target 'p_world_ee' position")
+            shown = self._shown.get("ee_position")
+            target = self.loop.snapshot.targets.p_world_ee.copy()
+            if shown is not None:
+                changed = np.abs(typed - np.asarray(shown, dtype=float)) > 1e-9
+                target[changed] = typed[changed]
+            else:
+                target = typed
+            self.loop.update_targets(p_world_ee=target)
+
+        if self._command(event, send):
             self._last_gui_edit["ee_position"] = time.monotonic()
             self._shown["ee_position"] = tuple(typed)
+        else:
+            self._revert_field("ee_position")
 
     def _on_ee_rpy(self, event: viser.GuiEvent) -> None:
-        if self._spectator(event):
-            self._shown.pop("ee_rpy", None)
-            return
-        R = _matrix_from_rpy_deg(event.target.value)
-        if self._command(event, self.loop.update_targets, R_world_ee=R):
-            self._last_gui_edit["ee_rpy"] = time.monotonic()
+        self._on_rpy(event, "ee_rpy", "R_world_ee")
 
     def _on_base_rpy(self, event: viser.GuiEvent) -> None:
+        self._on_rpy(event, "base_rpy", "R_world_base")
+
+    def _on_rpy(self, event: viser.GuiEvent, key: str, field: str) -> None:
         if self._spectator(event):
-            self._shown.pop("base_rpy", None)
+            self._shown.pop(key, None)
             return
-        R = _matrix_from_rpy_deg(event.target.value)
-        if self._command(event, self.loop.update_targets, R_world_base=R):
-            self._last_gui_edit["base_rpy"] = time.monotonic()
+
+        def send() -> None:
+            rpy = _finite_vector(event.target.value, "roll, pitch, yaw")
+            self.loop.update_targets(**{field: _matrix_from_rpy_deg(rpy)})
+
+        if self._command(event, send):
+            self._last_gui_edit[key] = time.monotonic()
+        else:
+            self._revert_field(key)
+
+    def _revert_field(self, key: str) -> None:
+        """After a rejected edit: the publisher writes the last valid value back."""
+        self._shown.pop(key, None)
+        self._last_gui_edit.pop(key, None)
 
     def _on_preset(self, event: viser.GuiEvent) -> None:
         if self._spectator(event):
@@ -502,14 +575,19 @@ class SandboxGui:
         if event.target.value == "Stop":
             self._command(event, self.loop.set_motion, None)
             return
+        if event.target.value != "Start":
+            self._notify(event, "Rejected", f"unknown action {event.target.value!r}")
+            return
         shoulder = self._joint_positions(self.loop.snapshot.q)[0]
-        self._command(event, self.loop.start_preset, self.preset.value, shoulder)
+        if not self._command(event, self.loop.start_preset, self.preset.value, shoulder):
+            self.preset.value = PRESET_NAMES[0]
 
     def _on_obstacle_radius(self, event: viser.GuiEvent) -> None:
         if self._spectator(event):
             self.obstacle_radius.value = float(self.loop.snapshot.targets.obstacle_radius)
             return
-        self._command(event, self.loop.update_targets, obstacle_radius=event.target.value)
+        if not self._command(event, self.loop.update_targets, obstacle_radius=event.target.value):
+            self.obstacle_radius.value = float(self.loop.snapshot.targets.obstacle_radius)
 
     def _on_ghost(self, event: viser.GuiEvent) -> None:
         if self._spectator(event):
@@ -517,14 +595,20 @@ class SandboxGui:
             self.ghost_solver.value = GHOST_OFF if ghost is None else ghost.solver
             return
         value = self.ghost_solver.value
-        self._command(event, self.loop.set_ghost_solver, None if value == GHOST_OFF else value)
+        if not self._command(
+            event, self.loop.set_ghost_solver, None if value == GHOST_OFF else value
+        ):
+            ghost = self.loop.snapshot.ghost
+            self.ghost_solver.value = GHOST_OFF if ghost is None else ghost.solver
 
     def _setting_callback(self, field: str, handle: Any) -> Callable[[viser.GuiEvent], None]:
         def callback(event: viser.GuiEvent) -> None:
             if self._spectator(event):
                 handle.value = type(handle.value)(getattr(self.loop.snapshot.settings, field))
                 return
-            self._command(event, self.loop.update_settings, **{field: handle.value})
+            if not self._command(event, self.loop.update_settings, **{field: handle.value}):
+                # Keep the last valid value (the loop kept it too).
+                handle.value = type(handle.value)(getattr(self.loop.snapshot.settings, field))
 
         return callback
 
@@ -537,23 +621,36 @@ class SandboxGui:
                 slider.value = (snap.lower[i] * scale, snap.upper[i] * scale)
                 return
             lo, hi = (float(v) / scale for v in slider.value)
-            # The slider rounds to its step: clamp into the URDF range before sending.
-            lo = max(lo, float(self.robot.lower[i]))
-            hi = min(hi, float(self.robot.upper[i]))
-            self._command(event, self.loop.set_joint_range, i, lo, hi)
+            # The slider rounds to its step: clamp into the URDF range before sending
+            # (only a rounding's worth: a client sending far-out values is rejected).
+            step = 1.0 / scale
+            if self.robot.lower[i] - step <= lo < self.robot.lower[i]:
+                lo = float(self.robot.lower[i])
+            if self.robot.upper[i] < hi <= self.robot.upper[i] + step:
+                hi = float(self.robot.upper[i])
+            if not self._command(event, self.loop.set_joint_range, i, lo, hi):
+                slider.value = (snap.lower[i] * scale, snap.upper[i] * scale)
+                self._shown.pop(f"limit:{i}", None)
 
         return callback
 
     def _on_connect(self, client: viser.ClientHandle) -> None:
         self.roles.add(client.client_id)
-        with self.tab_control:
-            handle = client.gui.add_markdown(self.roles.describe(client.client_id), order=-1.0)
-        self._role_handles[client.client_id] = handle
+        # viser runs connect callbacks concurrently (thread pool); a tab handle may be
+        # entered as a context by one thread at a time.
+        with self._connect_lock:
+            with self.tab_control:
+                handle = client.gui.add_markdown(self.roles.describe(client.client_id), order=-1.0)
+            if client.client_id in self.roles.clients:
+                self._role_handles[client.client_id] = handle
         self._refresh_roles()
 
     def _on_disconnect(self, client: viser.ClientHandle) -> None:
         self.roles.remove(client.client_id)
-        self._role_handles.pop(client.client_id, None)
+        with self._connect_lock:
+            self._role_handles.pop(client.client_id, None)
+        if self._last_client is not None and self._last_client.client_id == client.client_id:
+            self._last_client = None
         # A client leaving mid-drag: its targets stay where they were; forget the drag.
         for key, owner in list(self._dragging.items()):
             if owner == client.client_id:
@@ -599,6 +696,7 @@ class SandboxGui:
             self._last_plot = now
             self._publish_plots_and_trail(snap)
             self._publish_constraints(snap)
+        self._show_notice(snap, now)
         if now - self._last_slow >= 0.25:
             self._last_slow = now
             self._publish_panel(snap, now)
@@ -729,6 +827,8 @@ class SandboxGui:
             lines.append(f"⚠ **control loop behind** ({stats.overruns} overruns)")
         if snap.error:
             lines.append(f"⚠ planner: {snap.error} (arm held)")
+        if snap.notice is not None and now - self._notice_shown_at < NOTICE_SECONDS:
+            lines.append(f"⚠ {snap.notice.text}")
         if self.last_message:
             lines.append(self.last_message)
         self._set("status", self.status, "content", "\n\n".join(lines))
@@ -871,10 +971,26 @@ def _load_urdf(robot: RobotModel) -> yourdfpy.URDF:
 
 
 def _wxyz_normalized(wxyz: Any) -> tuple[float, float, float, float]:
-    """viser's (w, x, y, z) as pinocchio.Quaternion's constructor order (w, x, y, z)."""
-    w, x, y, z = (float(v) for v in wxyz)
-    norm = np.sqrt(w * w + x * x + y * y + z * z) or 1.0
+    """viser's (w, x, y, z) as pinocchio.Quaternion's constructor order (w, x, y, z).
+
+    Raises :class:`InvalidTarget` for a non-finite or (near-)zero quaternion.
+    """
+    w, x, y, z = _finite_vector(wxyz, "orientation quaternion", 4)
+    norm = float(np.sqrt(w * w + x * x + y * y + z * z))
+    if norm < 1e-6:
+        raise InvalidTarget(f"orientation quaternion {(w, x, y, z)} has no direction")
     return (w / norm, x / norm, y / norm, z / norm)
+
+
+def _finite_vector(value: Any, what: str, size: int = 3) -> np.ndarray:
+    """``value`` as a finite float vector of ``size`` (raises :class:`InvalidTarget`)."""
+    try:
+        arr = np.array(value, dtype=float).reshape(-1)
+    except (TypeError, ValueError):
+        raise InvalidTarget(f"{what} needs {size} numbers, got {value!r}") from None
+    if arr.shape != (size,) or not np.all(np.isfinite(arr)):
+        raise InvalidTarget(f"{what} must be {size} finite numbers, got {value!r}")
+    return arr
 
 
 def _teaching_text(snap: Snapshot) -> str:

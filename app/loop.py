@@ -29,6 +29,7 @@ import pinocchio as pin
 
 from space_teleop.planner.errors import InvalidJointRange, InvalidTarget, SpaceTeleopError
 from space_teleop.planner.model import RobotModel
+from space_teleop.planner.planner import TARGET_SHAPES, check_target_field
 from space_teleop.planner.simulator import Simulator
 from space_teleop.planner.types import PlannerSettings, StepResult, Targets
 
@@ -37,6 +38,35 @@ from .errors import AppError, LoopError
 log = logging.getLogger(__name__)
 
 RING = 4096  # samples kept for the timing statistics
+MAX_RATE = 10_000.0  # [Hz] highest loop rate accepted
+
+# Accepted values of the numeric PlannerSettings fields: (lowest, highest, lowest allowed?).
+# Gains and weights may be 0 (switches a term off) but not negative; buffers and the
+# damping/singularity thresholds divide, so they must be > 0. The upper ends are sane
+# maxima (10–100× the defaults), not physics: beyond them a typo, not a setting.
+SETTING_RANGES: dict[str, tuple[float, float, bool]] = {
+    "attitude_gain": (0.0, 100.0, True),  # [1/s]
+    "attitude_max_rate": (0.0, 10.0, True),  # [rad/s]
+    "ee_gain": (0.0, 100.0, True),  # [1/s]
+    "ee_max_speed": (0.0, 10.0, True),  # [m/s]
+    "ee_orientation_weight": (0.0, 1000.0, True),
+    "ee_orientation_gain": (0.0, 100.0, True),  # [1/s]
+    "ee_max_angular_speed": (0.0, 10.0, True),  # [rad/s]
+    "constraint_weight": (0.0, 10_000.0, True),
+    "constraint_gain": (0.0, 100.0, True),  # [1/s]
+    "joint_limit_buffer": (0.0, 1.0, False),  # [rad] or [m]
+    "velocity_limit_buffer": (0.0, 1.0, False),  # fraction of the speed limit
+    "clearance_min": (0.0, 1.0, True),  # [m]
+    "clearance_buffer": (0.0, 1.0, False),  # [m]
+    "damping_epsilon": (0.0, 10.0, False),
+    "damping_max": (0.0, 1.0, True),
+    "damping_epsilon_ee": (0.0, 10.0, False),
+    "damping_max_ee": (0.0, 1.0, True),
+    "reaction_penalty": (0.0, 100.0, True),
+    "as_epsilon": (0.0, 10.0, False),
+    "damping_min": (0.0, 1.0, True),
+    "return_speed_fraction": (0.0, 1.0, False),
+}
 
 
 class PlannerLike(Protocol):
@@ -107,6 +137,15 @@ class GhostSnapshot(NamedTuple):
     error: str | None
 
 
+class Notice(NamedTuple):
+    """The latest thing the user should be told (kept until the next one or a reset)."""
+
+    seq: int  # 1, 2, ...: a new notice has a higher number
+    source: str  # "command" (rejected in the loop) | "motion" | "planner" | "loop"
+    text: str
+    step: int  # executed steps when it happened
+
+
 class Snapshot(NamedTuple):
     """Everything the publisher shows, read without locking the loop."""
 
@@ -124,6 +163,7 @@ class Snapshot(NamedTuple):
     error: str | None  # last planner error, None after a successful step
     ghost: GhostSnapshot | None
     teaching: Any  # planner.teaching(q) (TeachingInfo), refreshed every few ticks
+    notice: Notice | None = None  # last rejected command / failed motion / planner error
 
 
 @dataclasses.dataclass
@@ -148,16 +188,30 @@ _SETTING_TYPES = {f.name: f.type for f in dataclasses.fields(PlannerSettings)}
 
 
 def _check_targets(targets: Targets) -> Targets:
-    for name in ("p_world_ee", "R_world_ee", "R_world_base", "obstacle_center"):
-        value = np.asarray(getattr(targets, name), dtype=float)
-        if not np.all(np.isfinite(value)):
-            raise InvalidTarget(f"target '{name}' contains NaN or inf")
-    for name, shape in (("p_world_ee", (3,)), ("R_world_ee", (3, 3)), ("R_world_base", (3, 3))):
-        if np.shape(getattr(targets, name)) != shape:
-            raise InvalidTarget(f"target '{name}' must have shape {shape}")
-    if not (np.isfinite(targets.obstacle_radius) and targets.obstacle_radius >= 0.0):
-        raise InvalidTarget(f"obstacle radius must be ≥ 0, got {targets.obstacle_radius}")
+    for name in (*TARGET_SHAPES, "obstacle_radius"):
+        check_target_field(name, getattr(targets, name))
     return targets.copy()
+
+
+def check_setting(name: str, value: Any) -> Any:
+    """The validated value of PlannerSettings field ``name`` (raises :class:`AppError`
+    naming the field and its accepted range)."""
+    if name not in _SETTING_TYPES or name == "solver":
+        raise AppError(f"unknown planner setting '{name}'")
+    if _SETTING_TYPES[name] in ("bool", bool):
+        if not isinstance(value, bool | np.bool_ | int) or value not in (0, 1):
+            raise AppError(f"setting '{name}' needs true or false, got {value!r}")
+        return bool(value)
+    try:
+        number = float(value)
+    except (TypeError, ValueError):
+        raise AppError(f"setting '{name}' needs a number, got {value!r}") from None
+    lo, hi, lo_ok = SETTING_RANGES.get(name, (0.0, np.inf, True))
+    inside = (number >= lo if lo_ok else number > lo) and number <= hi
+    if not (np.isfinite(number) and inside):
+        bracket = "[" if lo_ok else "("
+        raise AppError(f"setting '{name}' must be in {bracket}{lo:g}, {hi:g}], got {value!r}")
+    return number
 
 
 class ControlLoop:
@@ -177,8 +231,8 @@ class ControlLoop:
         teaching_every: int = 100,
         ghost_every: int = 4,
     ) -> None:
-        if not (np.isfinite(rate) and rate > 0.0):
-            raise AppError(f"loop rate must be a positive number of Hz, got {rate}")
+        if not (np.isfinite(rate) and 0.0 < rate <= MAX_RATE):
+            raise AppError(f"loop rate must be in (0, {MAX_RATE:g}] Hz, got {rate}")
         self.robot = robot
         self.rate = float(rate)
         self.dt = 1.0 / self.rate  # [s]
@@ -217,6 +271,8 @@ class ControlLoop:
         self._motion_base = self.targets
         self._result: StepResult | None = None
         self._error: str | None = None
+        self._notice: Notice | None = None
+        self._notice_seq = 0
         self._momentum_residual = 0.0
         self.ghost_q: np.ndarray | None = None
         self.ghost_dtheta = np.zeros(robot.n)
@@ -263,18 +319,7 @@ class ControlLoop:
         for name, value in fields.items():
             if name not in known:
                 raise InvalidTarget(f"unknown target field '{name}'")
-            if name == "obstacle_radius":
-                value = float(value)
-                if not (np.isfinite(value) and value >= 0.0):
-                    raise InvalidTarget(f"obstacle radius must be ≥ 0, got {value}")
-            else:
-                value = np.array(value, dtype=float)
-                shape = (3, 3) if name.startswith("R_") else (3,)
-                if value.shape != shape:
-                    raise InvalidTarget(f"target '{name}' must have shape {shape}")
-                if not np.all(np.isfinite(value)):
-                    raise InvalidTarget(f"target '{name}' contains NaN or inf")
-            checked[name] = value
+            checked[name] = check_target_field(name, value)
         keep_motion = set(checked) <= {"obstacle_center", "obstacle_radius"}
         with self._lock:
             self._cmd.target_fields.update(checked)
@@ -295,30 +340,31 @@ class ControlLoop:
             self._cmd.cancel_motion = motion is None
 
     def update_settings(self, **changes: Any) -> None:
-        """Change planner settings fields (unknown names or bad values raise AppError)."""
-        checked: dict[str, Any] = {}
-        for name, value in changes.items():
-            if name not in _SETTING_TYPES or name == "solver":
-                raise AppError(f"unknown planner setting '{name}'")
-            kind = _SETTING_TYPES[name]
-            if kind in ("bool", bool):
-                checked[name] = bool(value)
-            else:
-                try:
-                    number = float(value)
-                except (TypeError, ValueError):
-                    raise AppError(f"setting '{name}' needs a number, got {value!r}") from None
-                if not np.isfinite(number) or number < 0.0:
-                    raise AppError(f"setting '{name}' must be finite and ≥ 0, got {value!r}")
-                checked[name] = number
+        """Change planner settings fields at the next tick.
+
+        Unknown names and values outside :data:`SETTING_RANGES` raise :class:`AppError`
+        naming the field; nothing of a rejected call is applied (the last valid values
+        stay).
+        """
+        checked = {name: check_setting(name, value) for name, value in changes.items()}
         with self._lock:
             self._cmd.settings.update(checked)
 
     def set_joint_range(self, i: int, lower: float, upper: float) -> None:
-        """Narrow or widen joint ``i``'s bounds (within the URDF's) from the next tick."""
-        if not 0 <= i < self.robot.n:
-            raise InvalidJointRange(f"joint index {i} out of range 0..{self.robot.n - 1}")
-        lower, upper = float(lower), float(upper)
+        """Narrow or widen joint ``i``'s bounds (within the URDF's) from the next tick.
+
+        A zero-width range (``lower == upper``) is allowed: it locks the joint. A range
+        excluding the current angle is allowed too: the planner brings the joint back.
+        """
+        if not isinstance(i, int | np.integer) or not 0 <= i < self.robot.n:
+            raise InvalidJointRange(f"joint index {i!r} out of range 0..{self.robot.n - 1}")
+        try:
+            lower, upper = float(lower), float(upper)
+        except (TypeError, ValueError):
+            raise InvalidJointRange(
+                f"joint range needs two numbers, got {lower!r}, {upper!r}"
+            ) from None
+        i = int(i)
         lo_urdf, hi_urdf = self.robot.lower[i], self.robot.upper[i]
         name = self.robot.joint_names[i]
         if not (np.isfinite(lower) and np.isfinite(upper)):
@@ -360,9 +406,12 @@ class ControlLoop:
 
     def single_step(self, count: int = 1) -> None:
         """While paused, execute ``count`` more steps (pauses if running)."""
+        count = int(count)
+        if not 0 <= count <= 100_000:
+            raise AppError(f"single_step count must be in 0..100000, got {count}")
         with self._lock:
             self._cmd.paused = True
-            self._cmd.single_steps += int(count)
+            self._cmd.single_steps += count
 
     def reset(self) -> None:
         """Back to the initial state and targets (bounds, settings and solver are kept)."""
@@ -446,9 +495,8 @@ class ControlLoop:
         with self._lock:
             cmd, self._cmd = self._cmd, _Commands()
         if cmd.reset:
-            self._do_reset()
-        if cmd.solver is not None:
-            self._guard(self.planner.set_solver, cmd.solver)
+            self._guard(self._do_reset)
+        if cmd.solver is not None and self._guard(self.planner.set_solver, cmd.solver):
             self.planner.settings.solver = cmd.solver
         for name, value in cmd.settings.items():
             setattr(self.planner.settings, name, value)
@@ -462,7 +510,7 @@ class ControlLoop:
             self.ghost_planner = self.ghost_sim = self.ghost_q = None
             self._ghost_result = self._ghost_error = None
         elif cmd.ghost_solver is not None:
-            self._start_ghost(cmd.ghost_solver)
+            self._guard(self._start_ghost, cmd.ghost_solver)
         if cmd.cancel_motion:
             self._motion = None
         if cmd.targets is not None:
@@ -477,12 +525,24 @@ class ControlLoop:
             self.paused = cmd.paused
         return cmd.single_steps
 
-    def _guard(self, fn: Callable[..., Any], *args: Any) -> None:
+    def _guard(self, fn: Callable[..., Any], *args: Any) -> bool:
+        """Run a command; a failure becomes a notice (the loop goes on). True if it ran."""
         try:
             fn(*args)
-        except SpaceTeleopError as exc:
-            self._error = f"{type(exc).__name__}: {exc}"
-            log.warning("command rejected: %s", self._error)
+        except Exception as exc:  # a command must never stop the loop
+            text = f"{type(exc).__name__}: {exc}"
+            if not isinstance(exc, SpaceTeleopError):
+                log.exception("command %s failed", getattr(fn, "__name__", fn))
+            else:
+                log.warning("command rejected: %s", text)
+            self.post_notice("command", text)
+            return False
+        return True
+
+    def post_notice(self, source: str, text: str) -> None:
+        """Record something the user must be told (shown by the GUI, checked by runs)."""
+        self._notice_seq += 1
+        self._notice = Notice(self._notice_seq, source, text, self.steps)
 
     def _start_ghost(self, solver: str) -> None:
         settings = dataclasses.replace(self.planner.settings, solver=solver)
@@ -499,6 +559,7 @@ class ControlLoop:
         self._ghost_result = self._ghost_error = None
 
     def _do_reset(self) -> None:
+        self._notice = None
         settings = dataclasses.replace(self.planner.settings)
         lower, upper = self.planner.lower.copy(), self.planner.upper.copy()
         self.planner = self._factory(self.robot, settings, self.h0)
@@ -523,11 +584,14 @@ class ControlLoop:
                     self._motion(self.t_sim - self._motion_start, self._motion_base)
                 )
             except Exception as exc:  # a broken preset must not stop the loop
-                self._error = f"motion: {type(exc).__name__}: {exc}"
+                self.post_notice("motion", f"motion stopped: {type(exc).__name__}: {exc}")
                 self._motion = None
+        previous_error = self._error
         self.q, self.dtheta, self._result, self._error = self._advance(
             self.planner, self.sim, self.q, self._result, self.dt
         )
+        if self._error is not None and self._error != previous_error:
+            self.post_notice("planner", f"{self._error} (arm held)")
         ghost_due = self.steps % self.ghost_every == 0
         if self.ghost_planner is not None and self.ghost_sim is not None and ghost_due:
             assert self.ghost_q is not None
@@ -575,7 +639,14 @@ class ControlLoop:
                 self._last_error_log = now
                 log.error("planner step failed, holding the arm: %s", error)
             result, dtheta = last, np.zeros(self.robot.n)
-        q_next = sim.step(q, dtheta, dt)
+        try:
+            q_next = sim.step(q, dtheta, dt)
+            if not np.all(np.isfinite(q_next)):
+                raise LoopError("the simulator produced a non-finite state")
+        except Exception as exc:  # never publish or keep a broken state
+            error = f"{type(exc).__name__}: {exc}"
+            self._errors += 1
+            q_next, dtheta = q, np.zeros(self.robot.n)
         return q_next, dtheta, result, error
 
     def _tick(self, now: float) -> None:
@@ -626,6 +697,7 @@ class ControlLoop:
             error=self._error,
             ghost=ghost,
             teaching=self._teaching,
+            notice=self._notice,
         )
 
     def run_steps(self, n: int) -> Snapshot:

@@ -62,6 +62,7 @@ def _child_main(
                 getattr(loop, name)(*args, **kwargs)
             except Exception as exc:  # validated in the parent already; report, go on
                 log.warning("command %s rejected in the loop process: %s", name, exc)
+                loop.post_notice("command", f"{type(exc).__name__}: {exc}")
         state["ticks"] += 1
         if state["ticks"] % snapshot_every == 0:
             out.put(("snapshot", loop.snapshot))

@@ -67,6 +67,9 @@ from space_teleop.planner.errors import SpaceTeleopError
 from space_teleop.planner.model import RobotModel
 from space_teleop.planner.types import PlannerSettings, Targets
 
+from .errors import AppError, check_regular_file
+from .loop import check_setting
+
 SCENARIO_DIR = Path(__file__).parent / "scenarios"
 
 # Built-in scenarios, in the issue's order: name -> file in SCENARIO_DIR.
@@ -215,9 +218,14 @@ def load_scenario(name_or_file: str) -> Scenario:
     """Load and validate a built-in scenario or a scenario file."""
     path = resolve(name_or_file)
     try:
+        check_regular_file(path, "scenario")
         text = path.read_text(encoding="utf-8")
+    except AppError as exc:
+        raise ScenarioError(str(exc)) from None
     except OSError as exc:
         raise ScenarioError(f"scenario '{path}': cannot read ({exc.strerror})") from None
+    except UnicodeDecodeError as exc:
+        raise ScenarioError(f"scenario '{path}': not UTF-8 text ({exc.reason})") from None
     try:
         raw = json.loads(text)
     except json.JSONDecodeError as exc:
@@ -311,6 +319,10 @@ def parse_scenario(raw: Any, source: str = "<scenario>") -> Scenario:
                 raise c.fail(f"settings.{key}", f"expected true or false, got {value!r}")
         else:
             settings[key] = c.number(value, f"settings.{key}", min_=0.0)
+            try:
+                check_setting(key, settings[key])
+            except AppError as exc:
+                raise c.fail(f"settings.{key}", str(exc)) from None
 
     init = raw.get("initial_joints_deg")
     if init is not None and init != "singular_path":

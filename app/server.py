@@ -21,7 +21,7 @@ import viser
 from space_teleop.planner.model import RobotModel, default_robot, from_urdf
 from space_teleop.planner.types import PlannerSettings
 
-from .errors import AppError, PortInUse
+from .errors import AppError, PortInUse, check_regular_file
 from .gui import Roles, SandboxGui
 from .loop import ControlLoop, PlannerFactory, solver_names
 from .loop_process import LoopProcess
@@ -50,6 +50,28 @@ def check_port_free(host: str, port: int) -> None:
                     f"try --port {port + 1})"
                 ) from None
             raise AppError(f"cannot bind {host}:{port}: {exc.strerror}") from None
+
+
+def refuse_share_requests(server: viser.ViserServer) -> None:
+    """Ignore the clients' "share URL" requests.
+
+    viser answers a ``ShareUrlRequest`` from any browser by opening a tunnel through an
+    external server, which would make a sandbox bound to 127.0.0.1 reachable from the
+    internet. No client message may change who can connect, so both handlers go.
+    """
+    from viser import _messages
+
+    websock = getattr(server, "_websock_server", None)
+    for message in (_messages.ShareUrlRequest, _messages.ShareUrlDisconnect):
+        try:
+            websock.unregister_handler(message)  # type: ignore[union-attr]
+        except (AttributeError, AssertionError, KeyError):
+            log.debug("no %s handler to remove", message.__name__)
+
+    def refused(*args: object, **kwargs: object) -> None:
+        log.warning("share-URL request refused: the sandbox never opens a public tunnel")
+
+    server.request_share_url = refused  # type: ignore[method-assign]
 
 
 class Sandbox:
@@ -122,6 +144,7 @@ class Sandbox:
             self.loop.stop()
             raise PortInUse(f"port {self.requested_port} on {self.host} is already in use")
         self.server = server
+        refuse_share_requests(server)
         try:
             self.gui = SandboxGui(server, self.loop, self.robot, self.roles, self.publish_rate)
         except Exception:
@@ -213,7 +236,8 @@ def load_robot(args: argparse.Namespace) -> RobotModel:
         return default_robot()
     if args.ee_frame is None:
         raise AppError("--robot needs --ee-frame (the end-effector frame's name)")
-    return from_urdf(args.robot, args.ee_frame, package_dirs=list(args.package_dir))
+    robot_file = check_regular_file(args.robot, "--robot")
+    return from_urdf(robot_file, args.ee_frame, package_dirs=list(args.package_dir))
 
 
 def run(args: argparse.Namespace) -> int:

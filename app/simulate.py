@@ -27,7 +27,7 @@ from space_teleop.planner.model import RobotModel, default_robot, from_urdf
 from space_teleop.planner.planner import SOLVER_NAMES, Planner
 from space_teleop.planner.types import PlannerSettings, Targets
 
-from .errors import AppError
+from .errors import AppError, check_regular_file
 from .loop import ControlLoop
 from .scenarios import BUILTIN, Scenario, load_scenario
 from .trace import TraceRecorder
@@ -156,6 +156,8 @@ def run_scenario(
             snap = loop.run_steps(1)
             if snap.error is not None:
                 raise AppError(f"step {k} (t = {k / rate:.3f} s): {snap.error}")
+            if snap.notice is not None:  # a rejected range change or a failed motion
+                raise AppError(f"step {k} (t = {k / rate:.3f} s): {snap.notice.text}")
             if k % every == 0:
                 trace.append(
                     k / rate,
@@ -238,7 +240,8 @@ def load_robot(urdf: str | None, ee_frame: str | None) -> RobotModel:
         return default_robot()
     if ee_frame is None:
         raise AppError("--robot needs --ee-frame (the end-effector frame's name)")
-    return from_urdf(urdf, ee_frame, package_dirs=[Path(urdf).resolve().parent])
+    robot_file = check_regular_file(urdf, "--robot")
+    return from_urdf(robot_file, ee_frame, package_dirs=[robot_file.resolve().parent])
 
 
 def write_outputs(result: RunResult, tmp: Path, title: str, plots: bool = True) -> None:

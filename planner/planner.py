@@ -62,29 +62,52 @@ def _norm(x: np.ndarray) -> float:
     return math.sqrt(float(x @ x))
 
 
+TARGET_SHAPES: dict[str, tuple[int, ...]] = {
+    "p_world_ee": (3,),
+    "R_world_ee": (3, 3),
+    "R_world_base": (3, 3),
+    "omega_ref_world": (3,),
+    "v_ref_world_ee": (3,),
+    "obstacle_center": (3,),
+}
+
+
+def check_target_field(name: str, value: object) -> float | np.ndarray:
+    """The validated value of one :class:`Targets` field; :class:`InvalidTarget` otherwise.
+
+    Arrays must have the field's shape and be finite; rotations must be rotation
+    matrices; the obstacle radius a finite number ≥ 0 (0: a point obstacle).
+    """
+    if name == "obstacle_radius":
+        try:
+            radius = float(value)  # type: ignore[arg-type]
+        except (TypeError, ValueError):
+            raise InvalidTarget(f"obstacle radius needs a number, got {value!r}") from None
+        if not (np.isfinite(radius) and radius >= 0.0):
+            raise InvalidTarget(f"obstacle radius must be finite and ≥ 0, got {value!r}")
+        return radius
+    if name not in TARGET_SHAPES:
+        raise InvalidTarget(f"unknown target field '{name}'")
+    try:
+        arr = np.array(value, dtype=float)
+    except (TypeError, ValueError):
+        raise InvalidTarget(f"target '{name}' needs numbers, got {value!r}") from None
+    shape = TARGET_SHAPES[name]
+    if arr.shape != shape:
+        raise InvalidTarget(f"target '{name}' must have shape {shape}, got {arr.shape}")
+    if not np.all(np.isfinite(arr)):
+        raise InvalidTarget(f"target '{name}' contains NaN or inf")
+    if name.startswith("R_") and (
+        np.abs(arr.T @ arr - np.eye(3)).max() > 1e-6 or np.linalg.det(arr) < 0.0
+    ):
+        raise InvalidTarget(f"target '{name}' is not a rotation matrix")
+    return arr
+
+
 def validate_targets(targets: Targets) -> None:
-    """Raise :class:`InvalidTarget` naming the first non-finite or malformed field."""
-    checks = {
-        "p_world_ee": (targets.p_world_ee, (3,)),
-        "R_world_ee": (targets.R_world_ee, (3, 3)),
-        "R_world_base": (targets.R_world_base, (3, 3)),
-        "omega_ref_world": (targets.omega_ref_world, (3,)),
-        "v_ref_world_ee": (targets.v_ref_world_ee, (3,)),
-        "obstacle_center": (targets.obstacle_center, (3,)),
-    }
-    for name, (value, shape) in checks.items():
-        arr = np.asarray(value, dtype=float)
-        if arr.shape != shape:
-            raise InvalidTarget(f"target field '{name}' has shape {arr.shape}, expected {shape}")
-        if not np.all(np.isfinite(arr)):
-            raise InvalidTarget(f"target field '{name}' is not finite: {arr.tolist()}")
-    for name in ("R_world_ee", "R_world_base"):
-        R = np.asarray(getattr(targets, name))
-        if np.abs(R.T @ R - np.eye(3)).max() > 1e-6 or np.linalg.det(R) < 0:
-            raise InvalidTarget(f"target field '{name}' is not a rotation matrix")
-    radius = float(targets.obstacle_radius)
-    if not np.isfinite(radius) or radius <= 0:
-        raise InvalidTarget(f"obstacle radius must be positive and finite, got {radius}")
+    """Raise :class:`InvalidTarget` naming the first malformed field of ``targets``."""
+    for name in (*TARGET_SHAPES, "obstacle_radius"):
+        check_target_field(name, getattr(targets, name))
 
 
 class Planner:
