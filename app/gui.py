@@ -111,6 +111,27 @@ class Roles:
         )
 
 
+def _same_kind(value: Any, reference: Any) -> bool:
+    """``value`` has the GUI element's value type (numbers interchangeable, tuples alike)."""
+    if isinstance(reference, bool) or isinstance(value, bool):
+        return isinstance(value, bool) and isinstance(reference, bool)
+    if isinstance(reference, int | float):
+        return isinstance(value, int | float)
+    if isinstance(reference, tuple):
+        return (
+            isinstance(value, tuple)
+            and len(value) == len(reference)
+            and all(_same_kind(v, r) for v, r in zip(value, reference, strict=True))
+        )
+    return type(value) is type(reference)
+
+
+def _restore(handle: Any, value: Any) -> None:
+    """Put ``value`` back into a GUI handle whose stored value a client corrupted."""
+    handle._impl.value = value  # viser already replaced it: its setter would fail
+    handle.value = value  # and send the valid value back to the browsers
+
+
 def _rpy_deg(R: np.ndarray) -> tuple[float, float, float]:
     r = np.rad2deg(pin.rpy.matrixToRpy(np.asarray(R)))
     return (float(r[0]), float(r[1]), float(r[2]))
@@ -312,13 +333,13 @@ class SandboxGui:
             self.algorithm = gui.add_dropdown(
                 "Algorithm", names, initial_value=snap.settings.solver
             )
-            self.algorithm.on_update(self._on_algorithm)
+            self._on(self.algorithm, self._on_algorithm)
             self.pose_task = gui.add_checkbox(
                 "Pose task (ee orientation)", snap.settings.ee_orientation_weight > 0.0
             )
-            self.pose_task.on_update(self._on_pose_task)
+            self._on(self.pose_task, self._on_pose_task)
             buttons = gui.add_button_group("Run", ("Pause", "Resume", "Step", "Reset"))
-            buttons.on_click(self._on_run_button)
+            self._on(buttons, self._on_run_button, "on_click")
             with gui.add_folder("End-effector target"):
                 t = snap.targets
                 self.ee_position = gui.add_vector3(
@@ -327,38 +348,38 @@ class SandboxGui:
                 self.ee_rpy = gui.add_vector3(
                     "Orientation rpy [°]", tuple(np.round(_rpy_deg(t.R_world_ee), 2)), step=1.0
                 )
-                self.ee_position.on_update(self._on_ee_position)
-                self.ee_rpy.on_update(self._on_ee_rpy)
+                self._on(self.ee_position, self._on_ee_position)
+                self._on(self.ee_rpy, self._on_ee_rpy)
             with gui.add_folder("Base attitude target"):
                 self.base_rpy = gui.add_vector3(
                     "Attitude rpy [°]", tuple(np.round(_rpy_deg(t.R_world_base), 2)), step=1.0
                 )
-                self.base_rpy.on_update(self._on_base_rpy)
+                self._on(self.base_rpy, self._on_base_rpy)
             with gui.add_folder("Presets"):
                 self.preset = gui.add_dropdown("Motion", PRESET_NAMES)
                 preset_buttons = gui.add_button_group("Preset", ("Start", "Stop"))
-                preset_buttons.on_click(self._on_preset)
+                self._on(preset_buttons, self._on_preset, "on_click")
             with gui.add_folder("Obstacle"):
                 self.obstacle_radius = gui.add_slider(
                     "Radius [m]", 0.05, 1.0, 0.01, float(t.obstacle_radius)
                 )
-                self.obstacle_radius.on_update(self._on_obstacle_radius)
+                self._on(self.obstacle_radius, self._on_obstacle_radius)
             with gui.add_folder("Comparison"):
                 self.ghost_solver = gui.add_dropdown(
                     "Ghost solver", (GHOST_OFF, *names), initial_value=GHOST_OFF
                 )
-                self.ghost_solver.on_update(self._on_ghost)
+                self._on(self.ghost_solver, self._on_ghost)
                 self.ghost_status = gui.add_markdown("Ghost robot: off")
             with gui.add_folder("Gains and weights", expand_by_default=False):
                 self.gain_handles = {}
                 for field, label, lo, hi, step in GAIN_SLIDERS:
                     value = float(np.clip(getattr(snap.settings, field), lo, hi))
                     handle = gui.add_slider(label, lo, hi, step, value)
-                    handle.on_update(self._setting_callback(field, handle))
+                    self._on(handle, self._setting_callback(field, handle))
                     self.gain_handles[field] = handle
                 for field, label in SWITCHES:
                     handle = gui.add_checkbox(label, bool(getattr(snap.settings, field)))
-                    handle.on_update(self._setting_callback(field, handle))
+                    self._on(handle, self._setting_callback(field, handle))
                     self.gain_handles[field] = handle
 
         with tabs.add_tab("Limits"):
@@ -378,7 +399,7 @@ class SandboxGui:
                 slider = gui.add_multi_slider(
                     f"{joint.name} [{unit}]", lo, hi, step, (lo, hi), min_range=step
                 )
-                slider.on_update(self._limit_callback(i, slider, scale))
+                self._on(slider, self._limit_callback(i, slider, scale))
                 self.limit_sliders[i] = slider
             self.joint_table = gui.add_markdown("")
 
@@ -421,6 +442,33 @@ class SandboxGui:
         return plots
 
     # ------------------------------------------------------------------ callbacks
+
+    def _on(self, handle: Any, callback: Callable[[Any], None], kind: str = "on_update") -> None:
+        """Register ``callback`` on ``handle``, guarded against malformed client messages.
+
+        viser stores whatever value a client sends before our callback runs; a value
+        of another type than the element's own (e.g. a file upload sent to a slider)
+        is put back to the last valid value and the sender told. Anything a callback
+        still raises is logged in one line: the loop and the other clients go on.
+        """
+        last_valid = {"value": handle.value}
+
+        def guarded(event: Any) -> None:
+            value = handle.value
+            if not _same_kind(value, last_valid["value"]):
+                _restore(handle, last_valid["value"])
+                self._notify(event, "Rejected", f"malformed value for '{handle.label}'")
+                return
+            try:
+                callback(event)
+            except Exception as exc:  # a bad message must not reach the log as a traceback
+                log.error("GUI callback for '%s' failed: %r", handle.label, exc)
+                _restore(handle, last_valid["value"])
+                self._notify(event, "Rejected", f"could not apply '{handle.label}'")
+                return
+            last_valid["value"] = handle.value
+
+        getattr(handle, kind)(guarded)
 
     def _command(self, event: Any, fn: Callable[..., Any], *args: Any, **kwargs: Any) -> bool:
         """Forward a command to the loop; show a rejection to the client that sent it."""

@@ -120,3 +120,16 @@ class FakePlanner:
 
 def fake_factory(robot, settings, h0):
     return FakePlanner(robot, settings, h0)
+
+
+def in_process_sandbox(robot, factory=fake_factory, **options):
+    """A started Sandbox on a free 127.0.0.1 port, its loop a thread in this process.
+
+    Defaults: the fake planner, 200 Hz, no real-time priority; ``options`` override.
+    The caller stops it.
+    """
+    from space_teleop.app.headless import free_port
+    from space_teleop.app.server import Sandbox
+
+    settings = {"rate": 200.0, "isolate": False, "realtime": False, **options}
+    return Sandbox(robot, port=free_port(), planner_factory=factory, **settings).start()

@@ -8,17 +8,15 @@ client messages arrive through the websocket.
 from __future__ import annotations
 
 import http.client
-import socket
 import sys
 import threading
 
 import pytest
-from fake_planner import fake_factory
+from fake_planner import in_process_sandbox
 from viser import _messages
 from ws_client import WsClient, wait_until
 
 from space_teleop.app.gui import SandboxGui
-from space_teleop.app.server import Sandbox
 
 PATHS = ("../../etc/passwd", "/etc/passwd", "file:///etc/passwd", "/tmp/space-teleop-pwned")
 AUDITED = ("open", "os.", "shutil.", "subprocess.", "socket.connect", "urllib.")
@@ -35,22 +33,9 @@ def _audit(event: str, args: tuple) -> None:
 sys.addaudithook(_audit)  # cannot be removed: inert unless recording
 
 
-def _free_port() -> int:
-    with socket.socket() as sock:
-        sock.bind(("127.0.0.1", 0))
-        return sock.getsockname()[1]
-
-
 @pytest.fixture(scope="module")
 def sandbox(space_robot):
-    sb = Sandbox(
-        space_robot,
-        port=_free_port(),
-        rate=200.0,
-        planner_factory=fake_factory,
-        isolate=False,
-        realtime=False,
-    ).start()
+    sb = in_process_sandbox(space_robot)
     yield sb
     sb.stop()
 

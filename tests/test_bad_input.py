@@ -16,7 +16,7 @@ import sys
 
 import numpy as np
 import pytest
-from fake_planner import FakePlanner, fake_factory
+from fake_planner import FakePlanner, fake_factory, in_process_sandbox
 from viser import _messages
 from ws_client import WsClient, wait_until
 
@@ -298,24 +298,9 @@ def test_pause_and_reset_mid_drag(loop):
 # ----------------------------------------------------------------------------- browser input
 
 
-def _free_port() -> int:
-    with socket.socket() as sock:
-        sock.bind(("127.0.0.1", 0))
-        return sock.getsockname()[1]
-
-
 @pytest.fixture(scope="module")
 def sandbox(space_robot_module):
-    sb = Sandbox(
-        space_robot_module,
-        port=_free_port(),
-        rate=200.0,
-        publish_rate=30.0,
-        planner_factory=_picky_factory,
-        isolate=False,
-        realtime=False,
-    )
-    sb.start()
+    sb = in_process_sandbox(space_robot_module, _picky_factory, publish_rate=30.0)
     yield sb
     sb.stop()
 

@@ -3,28 +3,20 @@
 from __future__ import annotations
 
 import gc
-import socket
 import threading
 from pathlib import Path
 
 import numpy as np
 import pytest
-from fake_planner import FakePlanner, fake_factory
+from fake_planner import FakePlanner, fake_factory, in_process_sandbox
 from viser import _messages
 from ws_client import WsClient, wait_until
 
 from space_teleop.app.loop import ControlLoop
-from space_teleop.app.server import Sandbox
 
 CLIENTS = 50
 BATCH = 10
 RSS_GROWTH_MB = 25.0  # see test_many_clients_leave_the_loop_running_and_memory_flat
-
-
-def _free_port() -> int:
-    with socket.socket() as sock:
-        sock.bind(("127.0.0.1", 0))
-        return sock.getsockname()[1]
 
 
 def _rss_mb() -> float:
@@ -73,14 +65,7 @@ def test_non_finite_or_overflowing_commands_never_reach_the_state(space_robot):
 
 
 def test_planner_failure_in_the_server_is_shown_to_every_client(space_robot):
-    sandbox = Sandbox(
-        space_robot,
-        port=_free_port(),
-        rate=200.0,
-        planner_factory=fake_factory,
-        isolate=False,
-        realtime=False,
-    ).start()
+    sandbox = in_process_sandbox(space_robot)
     try:
         with WsClient(sandbox.port), WsClient(sandbox.port):
             ids = wait_until(lambda: len(sandbox.roles.clients) == 2 and sandbox.roles.clients)
@@ -133,14 +118,7 @@ def test_many_clients_leave_the_loop_running_and_memory_flat(space_robot):
     memory grew by less than RSS_GROWTH_MB after a warm-up batch. Measured on the dev VM:
     +4…7 MB (allocator high-water of 10 concurrent connections, not per client); the
     bound leaves room for a loaded machine, and the state checks catch a leak exactly."""
-    sandbox = Sandbox(
-        space_robot,
-        port=_free_port(),
-        rate=200.0,
-        planner_factory=fake_factory,
-        isolate=False,
-        realtime=False,
-    ).start()
+    sandbox = in_process_sandbox(space_robot)
     try:
         port = sandbox.port
         websock = sandbox.server._websock_server
