@@ -179,6 +179,7 @@ class SandboxGui:
         self._notice_seen = 0  # seq of the last loop notice shown
         self._notice_shown_at = -np.inf
         self._connect_lock = threading.Lock()
+        self._gone: set[int] = set()  # clients that left before their connect callback
         self._stale_drags: set[str] = set()  # gizmos dragged across a reset: ignored
         self.notifications: collections.deque[tuple[int | None, str, str]] = collections.deque(
             maxlen=50
@@ -683,20 +684,24 @@ class SandboxGui:
         return callback
 
     def _on_connect(self, client: viser.ClientHandle) -> None:
-        self.roles.add(client.client_id)
-        # viser runs connect callbacks concurrently (thread pool); a tab handle may be
-        # entered as a context by one thread at a time.
+        # viser runs connect and disconnect callbacks concurrently (thread pool): a tab
+        # handle may be entered by one thread at a time, and a client may be gone before
+        # its connect callback runs. Both callbacks change roles under one lock.
         with self._connect_lock:
+            if client.client_id in self._gone:  # it left before this callback ran
+                self._gone.discard(client.client_id)
+                return
+            self.roles.add(client.client_id)
             with self.tab_control:
                 handle = client.gui.add_markdown(self.roles.describe(client.client_id), order=-1.0)
-            if client.client_id in self.roles.clients:
-                self._role_handles[client.client_id] = handle
+            self._role_handles[client.client_id] = handle
         self._refresh_roles()
 
     def _on_disconnect(self, client: viser.ClientHandle) -> None:
-        self.roles.remove(client.client_id)
         with self._connect_lock:
-            self._role_handles.pop(client.client_id, None)
+            self.roles.remove(client.client_id)
+            if self._role_handles.pop(client.client_id, None) is None:
+                self._gone.add(client.client_id)  # its connect callback has not run yet
         if self._last_client is not None and self._last_client.client_id == client.client_id:
             self._last_client = None
         # A client leaving mid-drag: its targets stay where they were; forget the drag.
