@@ -14,7 +14,7 @@ from typing import NamedTuple
 import numpy as np
 
 from .constraints.clearance import Clearance
-from .constraints.constraint import MAX_DEPTH, Constraint, ConstraintContext, ConstraintRows
+from .constraints.constraint import Constraint, ConstraintContext, ConstraintRows
 from .constraints.joint_position import JointPositionLimit
 from .constraints.joint_velocity import JointVelocityLimit
 from .errors import InvalidJointRange, InvalidTarget
@@ -283,6 +283,7 @@ class Planner:
         """
         n, w = self.robot.n, self.settings.constraint_weight
         Js, rates, weights = [], [], []
+        by_kind = {c.kind: c for c in self.constraints()} if override else {}
         for r in rows:
             h, active, J, rate = r.activation, r.active, r.jacobian, r.rate
             if override:
@@ -291,9 +292,9 @@ class Planner:
                     if name in override:
                         h[i] = float(np.clip(override[name], 0.0, 1.0))
                 active = np.flatnonzero(h > 0.0)
-                kind = {c.kind: c for c in self.constraints()}[r.kind]
-                J = kind.compute_jacobian(ctx, active) if active.size else np.zeros((0, n))
-                rate = self._rates(r, active)
+                constraint = by_kind[r.kind]
+                J = constraint.compute_jacobian(ctx, active) if active.size else np.zeros((0, n))
+                rate = constraint.compute_rate(ctx, r.margin, active)
             activations.append(h)
             if active.size:
                 Js.append(J)
@@ -324,14 +325,6 @@ class Planner:
             kinds = tuple(r.kind for r in rows for _ in r.names)
             labels = self._label_cache[key] = (names, kinds)
         return labels
-
-    def _rates(self, r: ConstraintRows, active: np.ndarray) -> np.ndarray:
-        s = self.settings
-        if r.kind == "joint_velocity":
-            v = self.joint_velocity.v_max[active]
-            return -(v - s.velocity_limit_buffer * v)
-        buffer = s.joint_limit_buffer if r.kind == "joint_position" else s.clearance_buffer
-        return s.constraint_gain * (buffer - np.maximum(r.margin[active], -MAX_DEPTH * buffer))
 
     # --- teaching -------------------------------------------------------------------
     def teaching(self, q: np.ndarray) -> TeachingInfo:

@@ -14,7 +14,13 @@ import numpy as np
 import pinocchio as pin
 
 from ..model import RobotModel
-from .constraint import Constraint, ConstraintContext, ConstraintRows, rows_from_margins
+from .constraint import (
+    Constraint,
+    ConstraintContext,
+    ConstraintRows,
+    push_back_rate,
+    rows_from_margins,
+)
 
 GJK_TOLERANCE = 1e-10  # [m] coal's default 1e-6 makes distance noise visible in Jacobian checks
 BASE_JOINT = 1  # the free-flyer joint carries the satellite body
@@ -135,6 +141,11 @@ class Clearance(Constraint):
             add(k, j2, result.getNearestPoint2(), normal, 1.0)
             add(k, j1, result.getNearestPoint1(), normal, -1.0)
         return out[:, :6] @ ctx.kin.K + out[:, 6:]
+
+    def compute_rate(
+        self, ctx: ConstraintContext, margin: np.ndarray, rows: np.ndarray
+    ) -> np.ndarray:
+        return push_back_rate(ctx, margin[rows], ctx.settings.clearance_buffer)
 
     def evaluate(self, ctx: ConstraintContext) -> ConstraintRows:
         margin = self.compute_error(ctx)

@@ -64,6 +64,12 @@ class Constraint(ABC):
         """(len(rows), n) ``∂ċ_i/∂θ̇`` for the given rows."""
 
     @abstractmethod
+    def compute_rate(
+        self, ctx: ConstraintContext, margin: np.ndarray, rows: np.ndarray
+    ) -> np.ndarray:
+        """(len(rows),) desired rates ``ẋ_i`` of the given rows (right side of ``J θ̇ ≈ ẋ``)."""
+
+    @abstractmethod
     def evaluate(self, ctx: ConstraintContext) -> ConstraintRows:
         """Margins, activations and the active rows' tasks."""
 
@@ -88,6 +94,11 @@ _NO_ROWS = np.zeros(0, dtype=int)
 _NO_RATES = np.zeros(0)
 
 
+def push_back_rate(ctx: ConstraintContext, margin: np.ndarray, buffer: float) -> np.ndarray:
+    """``k_c (b − c)``: back toward the buffer's edge (saturating beyond MAX_DEPTH·b)."""
+    return ctx.settings.constraint_gain * (buffer - np.maximum(margin, -MAX_DEPTH * buffer))
+
+
 def rows_from_margins(
     constraint: Constraint,
     ctx: ConstraintContext,
@@ -101,7 +112,6 @@ def rows_from_margins(
     active = np.flatnonzero(h > 0.0)
     if active.size == 0:
         return inactive_rows(constraint, ctx, margin)
-    b = buffer[active] if isinstance(buffer, np.ndarray) else buffer
-    rate = ctx.settings.constraint_gain * (b - np.maximum(margin[active], -MAX_DEPTH * b))
+    rate = constraint.compute_rate(ctx, margin, active)
     J = constraint.compute_jacobian(ctx, active)
     return ConstraintRows(constraint.names(), constraint.kind, margin, h, active, J, rate)

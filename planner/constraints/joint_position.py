@@ -5,7 +5,13 @@ from __future__ import annotations
 import numpy as np
 
 from ..model import RobotModel
-from .constraint import Constraint, ConstraintContext, ConstraintRows, rows_from_margins
+from .constraint import (
+    Constraint,
+    ConstraintContext,
+    ConstraintRows,
+    push_back_rate,
+    rows_from_margins,
+)
 
 
 class JointPositionLimit(Constraint):
@@ -39,6 +45,11 @@ class JointPositionLimit(Constraint):
 
     def compute_jacobian(self, ctx: ConstraintContext, rows: np.ndarray) -> np.ndarray:
         return self._jacobian[rows]
+
+    def compute_rate(
+        self, ctx: ConstraintContext, margin: np.ndarray, rows: np.ndarray
+    ) -> np.ndarray:
+        return push_back_rate(ctx, margin[rows], ctx.settings.joint_limit_buffer)
 
     def evaluate(self, ctx: ConstraintContext) -> ConstraintRows:
         return rows_from_margins(

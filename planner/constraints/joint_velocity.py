@@ -36,6 +36,13 @@ class JointVelocityLimit(Constraint):
         sign = np.sign(ctx.dtheta_ref[rows])
         return -sign[:, None] * self._eye[rows]
 
+    def compute_rate(
+        self, ctx: ConstraintContext, margin: np.ndarray, rows: np.ndarray
+    ) -> np.ndarray:
+        """``−sign·θ̇ ≈ −(v_max − b)``: the speed at the buffer's edge."""
+        v_max = self.v_max[rows]
+        return -(v_max - ctx.settings.velocity_limit_buffer * v_max)
+
     def evaluate(self, ctx: ConstraintContext) -> ConstraintRows:
         margin = self.compute_error(ctx)
         buffer = ctx.settings.velocity_limit_buffer * self.v_max
@@ -44,5 +51,5 @@ class JointVelocityLimit(Constraint):
         h = raised_cosine(margin, buffer)
         active = np.flatnonzero(h > 0.0)
         J = self.compute_jacobian(ctx, active)
-        rate = -(self.v_max[active] - buffer[active])  # −sign·θ̇ ≈ −(v_max − b)
+        rate = self.compute_rate(ctx, margin, active)
         return ConstraintRows(self._names, self.kind, margin, h, active, J, rate)
