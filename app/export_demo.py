@@ -24,7 +24,7 @@ from space_teleop.planner.planner import SOLVER_NAMES
 from .errors import AppError
 from .recording import CAMERA
 from .scenarios import BUILTIN, load_scenario
-from .simulate import Progress, commit, load_robot, prepare_out, run_scenario
+from .simulate import commit, load_robot, prepare_out, run_with_progress
 
 CLIENT_HTML = Path(viser.__file__).parent / "client" / "build" / "index.html"
 RECORDING = "recording.viser"
@@ -76,20 +76,15 @@ def export(args: argparse.Namespace) -> dict:
     tmp = prepare_out(args.out)
     try:
         duration = scenario.duration if args.duration is None else args.duration
-        progress = Progress(f"{scenario.name} / {args.algorithm}", int(duration * args.rate))
-        try:
-            result = run_scenario(
-                robot,
-                scenario,
-                args.algorithm,
-                rate=args.rate,
-                duration=args.duration,
-                every=max(1, int(args.rate / 50)),  # the trace is not exported
-                record_fps=args.fps,
-                progress=progress,
-            )
-        finally:
-            progress.close()
+        result = run_with_progress(
+            robot,
+            scenario,
+            args.algorithm,
+            rate=args.rate,
+            duration=args.duration,
+            every=max(1, int(args.rate / 50)),  # the trace is not exported
+            record_fps=args.fps,
+        )
         size = result.recorder.finish(tmp / RECORDING)
         (tmp / "index.html").write_text(html, encoding="utf-8")
         info = {

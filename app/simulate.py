@@ -93,6 +93,18 @@ def constraint_names(planner: Planner) -> tuple[str, ...]:
     )
 
 
+def run_with_progress(
+    robot: RobotModel, scenario: Scenario, solver: str, *, rate: float, **options: Any
+) -> RunResult:
+    """:func:`run_scenario` with a terminal progress bar (shown only on a TTY)."""
+    duration = scenario.duration if options.get("duration") is None else options["duration"]
+    progress = Progress(f"{scenario.name} / {solver}", int(round(duration * rate)))
+    try:
+        return run_scenario(robot, scenario, solver, rate=rate, progress=progress, **options)
+    finally:
+        progress.close()
+
+
 def run_scenario(
     robot: RobotModel,
     scenario: Scenario,
@@ -283,21 +295,15 @@ def run(args: argparse.Namespace) -> int:
     robot = load_robot(args.robot, args.ee_frame)
     tmp = prepare_out(args.out)
     try:
-        duration = scenario.duration if args.duration is None else args.duration
-        progress = Progress(f"{scenario.name} / {args.algorithm}", int(round(duration * args.rate)))
-        try:
-            result = run_scenario(
-                robot,
-                scenario,
-                args.algorithm,
-                rate=args.rate,
-                duration=args.duration,
-                every=args.every,
-                record_fps=None if args.no_recording else args.fps,
-                progress=progress,
-            )
-        finally:
-            progress.close()
+        result = run_with_progress(
+            robot,
+            scenario,
+            args.algorithm,
+            rate=args.rate,
+            duration=args.duration,
+            every=args.every,
+            record_fps=None if args.no_recording else args.fps,
+        )
         write_outputs(result, tmp, f"{scenario.name} — {args.algorithm}", not args.no_plots)
         commit(tmp, args.out)
     except BaseException:
