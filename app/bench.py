@@ -14,9 +14,11 @@ import time
 import numpy as np
 import pinocchio as pin
 
-from space_teleop.planner.model import default_robot
-from space_teleop.planner.planner import SOLVER_NAMES, Planner
+from space_teleop.planner.model import RobotModel, default_robot
+from space_teleop.planner.planner import COMPILED, SOLVER_NAMES, Planner
 from space_teleop.planner.simulator import Simulator
+
+from .warmup import prepare_kernels
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -41,6 +43,7 @@ def _time(fn, steps: int) -> dict[str, float]:
 def run(args: argparse.Namespace) -> int:
     if args.steps < 10:
         raise SystemExit("space-teleop bench: --steps must be at least 10")
+    prepare_kernels()
     robot = default_robot()
     model, data = robot.model, robot.model.createData()
     q0 = robot.q_home()
@@ -53,29 +56,11 @@ def run(args: argparse.Namespace) -> int:
     results: dict[str, object] = {"robot": robot.urdf_path.name, "steps": args.steps}
     results["bare_kinematics"] = _time(bare, args.steps)
     sim = Simulator(robot)
-    solvers = {}
-    for name in SOLVER_NAMES:
-        planner = Planner(robot)
-        planner.set_solver(name)
-        theta = robot.theta(q0)
-        planner.set_joint_range(3, theta[3] - 0.08, robot.upper[3])  # joint4 in its buffer
-        targets = planner.default_targets(q0)
-        targets.obstacle_center = targets.p_world_ee + np.array([0.0, 0.0, 0.35])
-        targets.p_world_ee = targets.p_world_ee + np.array([0.1, 0.05, 0.0])
-        q = q0.copy()
-        samples, active = [], []
-        for k in range(args.steps + 50):
-            t0 = time.perf_counter()
-            result = planner.step(q, targets, 1e-3)
-            if k >= 50:  # warm-up excluded
-                samples.append(time.perf_counter() - t0)
-                active.append(len(result.active_constraints))
-            q = sim.step(q, result.dtheta, 1e-3)
-        entry = _stats(samples)
-        entry["ratio_to_bare"] = entry["median_us"] / results["bare_kinematics"]["median_us"]
-        entry["mean_active_constraints"] = float(np.mean(active))
-        solvers[name] = entry
+    bare_us = results["bare_kinematics"]["median_us"]
+    solvers = {name: _time_solver(robot, sim, name, args.steps, bare_us) for name in SOLVER_NAMES}
+    reference = {"hybrid": _time_solver(robot, sim, "hybrid", args.steps, bare_us, compiled=False)}
     results["solvers"] = solvers
+    results["numpy_reference"] = reference  # the same law without the compiled kernels
     results["simulator_step"] = _time(lambda: sim.step(q0, np.full(robot.n, 0.1), 1e-3), args.steps)
     results["pink"] = _pink_reference(args.steps)
     if args.json:
@@ -83,21 +68,60 @@ def run(args: argparse.Namespace) -> int:
         return 0
     b = results["bare_kinematics"]
     print(f"robot {results['robot']}, {args.steps} steps each, all constraint kinds enabled")
-    print(f"bare pinocchio kinematics   median {b['median_us']:7.1f} µs  p99 {b['p99_us']:7.1f} µs")
-    for name, e in solvers.items():
+    label = "bare pinocchio kinematics"
+    print(f"{label:34s} median {b['median_us']:6.1f} µs  p99 {b['p99_us']:6.1f} µs")
+    rows = [(f"{name} [{e['path']}]", e) for name, e in solvers.items()]
+    rows += [(f"{name} [numpy reference]", e) for name, e in reference.items()]
+    for label, e in rows:
         print(
-            f"{name:22s}      median {e['median_us']:7.1f} µs  p99 {e['p99_us']:7.1f} µs"
-            f"  ×{e['ratio_to_bare']:.1f} bare  ({e['mean_active_constraints']:.1f} active)"
+            f"{label:34s} median {e['median_us']:6.1f} µs  p99 {e['p99_us']:6.1f} µs"
+            f"  ×{e['ratio_to_bare']:5.1f} bare  ({e['mean_active_constraints']:.1f} active)"
         )
     s = results["simulator_step"]
-    print(f"simulator RKMK4 step        median {s['median_us']:7.1f} µs  p99 {s['p99_us']:7.1f} µs")
+    print(
+        f"{'simulator RKMK4 step':34s} median {s['median_us']:6.1f} µs  p99 {s['p99_us']:6.1f} µs"
+    )
     pink = results["pink"]
     if isinstance(pink, dict):
         med, p99 = pink["median_us"], pink["p99_us"]
-        print(f"pink solve_ik (peer)        median {med:7.1f} µs  p99 {p99:7.1f} µs")
+        print(f"{'pink solve_ik (peer)':34s} median {med:6.1f} µs  p99 {p99:6.1f} µs")
     else:
-        print(f"pink solve_ik (peer)        {pink}")
+        print(f"{'pink solve_ik (peer)':34s} {pink}")
     return 0
+
+
+def _time_solver(
+    robot: RobotModel,
+    sim: Simulator,
+    name: str,
+    steps: int,
+    bare_us: float,
+    compiled: bool = True,
+) -> dict[str, object]:
+    """Closed-loop steps in the bench scene: joint4 in its buffer, the obstacle near the
+    end effector, a 10 cm reach; the first 50 steps are warm-up."""
+    planner = Planner(robot, compiled=compiled)
+    planner.set_solver(name)
+    q0 = robot.q_home()
+    theta = robot.theta(q0)
+    planner.set_joint_range(3, theta[3] - 0.08, robot.upper[3])  # joint4 in its buffer
+    targets = planner.default_targets(q0)
+    targets.obstacle_center = targets.p_world_ee + np.array([0.0, 0.0, 0.35])
+    targets.p_world_ee = targets.p_world_ee + np.array([0.1, 0.05, 0.0])
+    q = q0.copy()
+    samples, active = [], []
+    for k in range(steps + 50):
+        t0 = time.perf_counter()
+        result = planner.step(q, targets, 1e-3)
+        if k >= 50:
+            samples.append(time.perf_counter() - t0)
+            active.append(len(result.active_constraints))
+        q = sim.step(q, result.dtheta, 1e-3)
+    entry: dict[str, object] = dict(_stats(samples))
+    entry["ratio_to_bare"] = entry["median_us"] / bare_us
+    entry["mean_active_constraints"] = float(np.mean(active))
+    entry["path"] = "compiled" if compiled and name in COMPILED else "numpy"
+    return entry
 
 
 def _pink_reference(steps: int) -> dict[str, float] | str:

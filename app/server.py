@@ -25,6 +25,7 @@ from .errors import AppError, PortInUse, check_regular_file
 from .gui import Roles, SandboxGui
 from .loop import ControlLoop, PlannerFactory, solver_names
 from .loop_process import LoopProcess
+from .warmup import prepare_kernels
 
 log = logging.getLogger(__name__)
 
@@ -258,6 +259,7 @@ def run(args: argparse.Namespace) -> int:
         view_only=args.view_only,
         verbose=False,
     )
+    prepare_kernels()
     try:
         sandbox.start()
     except BaseException:  # e.g. Ctrl-C while starting: free the port before leaving

@@ -31,6 +31,7 @@ from .errors import AppError, check_regular_file
 from .loop import ControlLoop
 from .scenarios import BUILTIN, Scenario, load_scenario
 from .trace import TraceRecorder
+from .warmup import prepare_kernels
 
 # A directory holding one of these is an earlier output and may be replaced.
 MARKERS = ("summary.json", "comparison.json", "demo.json")
@@ -123,6 +124,7 @@ def run_scenario(
     if every < 1:
         raise AppError(f"--every must be ≥ 1, got {every}")
     scenario.check_robot(robot)
+    prepare_kernels()
     settings: PlannerSettings = scenario.planner_settings(solver)
     theta0 = scenario.initial_theta(robot)
     q0 = robot.configuration(theta0)

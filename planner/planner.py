@@ -13,6 +13,7 @@ from typing import NamedTuple
 
 import numpy as np
 
+from .compiled import CompiledStep
 from .constraints.clearance import Clearance
 from .constraints.constraint import Constraint, ConstraintContext, ConstraintRows
 from .constraints.joint_position import JointPositionLimit
@@ -28,6 +29,8 @@ from .tasks.task import TaskContext
 from .types import ConstraintReport, PlannerSettings, StepResult, Targets
 
 __all__ = ["SOLVER_NAMES", "Planner", "TeachingInfo"]
+
+COMPILED = ("hybrid", "hybrid-uncompensated")  # solvers with a compiled path
 
 EQUATIONS = {
     "hybrid": "θ̇ = J_b^# ω̃ + P · argmin(‖J_g θ̇ − (ẋ* − J_g θ̇₁)‖² + Σ hᵢ w‖J_cᵢ θ̇ − ẋ'_cᵢ‖²"
@@ -118,7 +121,10 @@ class Planner:
         robot: RobotModel,
         settings: PlannerSettings | None = None,
         h0: np.ndarray | None = None,
+        compiled: bool = True,
     ) -> None:
+        """``compiled``: run the hybrid solvers through :mod:`.compiled` (same law, tested
+        equal; False runs the numpy reference path for every solver)."""
         self.robot = robot
         self.settings = settings if settings is not None else PlannerSettings()
         get_solver(self.settings.solver)  # fail early on a bad name
@@ -131,6 +137,7 @@ class Planner:
         self.joint_position = JointPositionLimit(robot)
         self.joint_velocity = JointVelocityLimit(robot)
         self.clearance = Clearance(robot)
+        self._compiled = CompiledStep(robot, self.clearance) if compiled else None
         self._reach = self._estimate_reach()
         self._label_cache: dict[tuple[str, ...], tuple[tuple[str, ...], tuple[str, ...]]] = {}
 
@@ -196,6 +203,8 @@ class Planner:
         value in [0, 1]: for teaching and for the invariance tests.
         """
         robot, s = self.robot, self.settings
+        if self._compiled is not None and s.solver in COMPILED and not activation_override:
+            return self._step_compiled(q, targets, dt)
         solver = get_solver(s.solver)
         kin = compute_kinematics(robot, q, self.h0)
         theta = robot.theta(q)
@@ -269,6 +278,45 @@ class Planner:
             hard_stage_attitude_exact=exact,
             solver=s.solver,
         )
+
+    def _step_compiled(self, q: np.ndarray, targets: Targets, dt: float) -> StepResult:
+        """:meth:`step` through the compiled kernels (hybrid solvers, no override)."""
+        s = self.settings
+        out = self._compiled.step(self, q, targets, dt, compensate=s.solver == "hybrid")
+        kinds: list[Constraint] = []
+        if s.joint_limits_enabled:
+            kinds.append(self.joint_position)
+        if s.clearance_enabled:
+            kinds.append(self.clearance)
+        if s.velocity_limits_enabled:
+            kinds.append(self.joint_velocity)
+        names, row_kinds = self._labels_for(kinds)
+        report = ConstraintReport(names, row_kinds, out.margin, out.activation)
+        dtheta = out.dtheta
+        self.dtheta_prev = dtheta
+        return StepResult(
+            dtheta=dtheta,
+            omega_base_world=out.omega_base_world,
+            omega_cmd_world=out.omega_cmd_world,
+            attitude_error=out.attitude_error,
+            attitude_residual=out.attitude_residual,
+            ee_position_error=out.ee_error[:3],
+            ee_orientation_error=out.ee_error[3:],
+            ee_out_of_reach=_norm(targets.p_world_ee - out.p_world_shoulder) > self._reach,
+            constraints=report,
+            hard_stage_engaged=bool(out.hard_stage_engaged),
+            hard_stage_attitude_exact=bool(out.hard_stage_attitude_exact),
+            solver=s.solver,
+        )
+
+    def _labels_for(self, kinds: list[Constraint]) -> tuple[tuple[str, ...], tuple[str, ...]]:
+        key = tuple(c.kind for c in kinds)
+        labels = self._label_cache.get(key)
+        if labels is None:
+            names = tuple(name for c in kinds for name in c.names())
+            row_kinds = tuple(c.kind for c in kinds for _ in c.names())
+            labels = self._label_cache[key] = (names, row_kinds)
+        return labels
 
     def _active(
         self,

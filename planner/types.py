@@ -69,6 +69,15 @@ class PlannerSettings:
     hard_stage: bool = True  # final stage enforcing bounds and speed limits
     return_speed_fraction: float = 0.5  # a joint outside its range returns at this × v_max
 
+    def __setattr__(self, name: str, value: object) -> None:
+        object.__setattr__(self, name, value)
+        object.__setattr__(self, "_revision", self.__dict__.get("_revision", 0) + 1)
+
+    @property
+    def revision(self) -> int:
+        """Counts assignments to any field: lets the compiled path re-pack only on change."""
+        return self.__dict__.get("_revision", 0)
+
 
 class ConstraintReport(NamedTuple):
     """Every scalar constraint at one step (arrays aligned with ``names``)."""

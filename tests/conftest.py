@@ -56,3 +56,13 @@ class SmoothMotion:
 
     def __call__(self, t: float) -> np.ndarray:
         return np.sum(self.amp * np.sin(self.freq * t + self.phase), axis=0)
+
+
+def pytest_sessionstart(session: pytest.Session) -> None:
+    """Compile (or load from numba's cache) the planner's kernels once, up front.
+
+    Later tests start subprocesses that would otherwise all compile at the same time.
+    """
+    from space_teleop.planner.compiled import warm_up
+
+    warm_up()

@@ -14,6 +14,7 @@ import numpy as np
 import pinocchio as pin
 
 from ..model import RobotModel
+from ..types import Targets
 from .constraint import (
     Constraint,
     ConstraintContext,
@@ -85,10 +86,10 @@ class Clearance(Constraint):
     def names(self) -> tuple[str, ...]:
         return self._names
 
-    def _update_obstacle(self, ctx: ConstraintContext) -> None:
+    def update_obstacle(self, targets: Targets) -> None:
         """Move/resize the obstacle only when the targets changed it (cheap otherwise)."""
-        radius = float(ctx.targets.obstacle_radius)
-        center = tuple(ctx.targets.obstacle_center.tolist())
+        radius = float(targets.obstacle_radius)
+        center = tuple(np.asarray(targets.obstacle_center, dtype=float).tolist())
         if radius == self._radius and center == self._center:
             return
         obstacle = self.geometry.geometryObjects[self.obstacle_id]
@@ -101,7 +102,7 @@ class Clearance(Constraint):
 
     def distances(self, ctx: ConstraintContext) -> np.ndarray:
         """(m,) signed distances [m] of all pairs at the configuration in ``robot.data``."""
-        self._update_obstacle(ctx)
+        self.update_obstacle(ctx.targets)
         model, data = self.robot.model, self.robot.data
         pin.updateGeometryPlacements(model, data, self.geometry, self.geometry_data)
         pin.computeDistances(self.geometry, self.geometry_data)

@@ -1,0 +1,47 @@
+"""Compile (or load) the planner's kernels before the first step, telling the user if slow.
+
+Numba compiles the kernels on first use and caches them on disk; after a fresh
+install that takes about half a minute once. Commands call :func:`prepare_kernels`
+after validating their inputs, so a bad argument is reported at once and a real-time
+loop never stalls on its first step.
+"""
+
+from __future__ import annotations
+
+import sys
+import threading
+
+NOTICE_AFTER_S = 1.0  # say something if the kernels are not ready by then
+_ready = False
+
+
+def prepare_kernels() -> None:
+    """Compile or load the kernels once per process; a note on stderr if it takes > 1 s."""
+    global _ready
+    if _ready:
+        return
+    from space_teleop.planner.compiled import warm_up
+
+    done = threading.Event()
+    told = threading.Event()
+
+    def notice() -> None:
+        if not done.wait(NOTICE_AFTER_S):
+            told.set()
+            print(
+                "space-teleop: compiling the planner's kernels "
+                "(first run after install only, about 30 s)…",
+                file=sys.stderr,
+                flush=True,
+            )
+
+    watcher = threading.Thread(target=notice, daemon=True)
+    watcher.start()
+    try:
+        seconds = warm_up()
+    finally:
+        done.set()
+        watcher.join()
+    _ready = True
+    if told.is_set():
+        print(f"space-teleop: kernels ready in {seconds:.0f} s", file=sys.stderr, flush=True)

@@ -1,0 +1,478 @@
+"""Compiled geometry: forward kinematics, ``log3`` and a conservative clearance broad phase.
+
+Forward kinematics is the standard recursion ``ᵒMᵢ = ᵒMₚ · placementᵢ · exp(Sᵢ θᵢ)``
+with a free-flyer root; it is checked against pinocchio's ``data.oMi`` in
+``tests/test_kernels.py``. The broad phase bounds each collision pair's distance from
+below with simple proxies (a capsule around a cylinder, a sphere around anything
+else, the exact box for boxes), so only pairs that may be inside their buffer go to
+coal for the exact distance; no pair that could be active is skipped.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from . import kernel
+from .linalg import matmul, matvec
+
+# joint kinds (``JointTable.kind``)
+ROOT, REVOLUTE, PRISMATIC, CONTINUOUS = 0, 1, 2, 3
+# collision shapes (``ProxyTable.shape_kind``); OTHER shapes (meshes, ...) always go to coal
+SHAPE_SPHERE, SHAPE_BOX, SHAPE_CYLINDER, SHAPE_CAPSULE, SHAPE_OTHER = 0, 1, 2, 3, 4
+GOLDEN_BRACKET = 1e-4  # [m] golden-section search stops at this bracket (bound loosened by it)
+
+
+@kernel
+def rotation_about(axis: np.ndarray, c: float, s: float, R: np.ndarray) -> None:
+    """Rodrigues into ``R``: the rotation (cosine ``c``, sine ``s``) about unit ``axis``."""
+    x, y, z = axis[0], axis[1], axis[2]
+    t = 1.0 - c
+    R[0, 0] = c + t * x * x
+    R[0, 1] = t * x * y - s * z
+    R[0, 2] = t * x * z + s * y
+    R[1, 0] = t * x * y + s * z
+    R[1, 1] = c + t * y * y
+    R[1, 2] = t * y * z - s * x
+    R[2, 0] = t * x * z - s * y
+    R[2, 1] = t * y * z + s * x
+    R[2, 2] = c + t * z * z
+
+
+@kernel
+def quaternion_matrix(x: float, y: float, z: float, w: float, R: np.ndarray) -> None:
+    """Rotation matrix of the unit quaternion ``(x, y, z, w)`` (pinocchio's order) into ``R``."""
+    R[0, 0] = 1.0 - 2.0 * (y * y + z * z)
+    R[0, 1] = 2.0 * (x * y - z * w)
+    R[0, 2] = 2.0 * (x * z + y * w)
+    R[1, 0] = 2.0 * (x * y + z * w)
+    R[1, 1] = 1.0 - 2.0 * (x * x + z * z)
+    R[1, 2] = 2.0 * (y * z - x * w)
+    R[2, 0] = 2.0 * (x * z - y * w)
+    R[2, 1] = 2.0 * (y * z + x * w)
+    R[2, 2] = 1.0 - 2.0 * (x * x + y * y)
+
+
+@kernel
+def forward_kinematics(
+    q: np.ndarray,
+    parent: np.ndarray,
+    kind: np.ndarray,
+    idx_q: np.ndarray,
+    axis: np.ndarray,
+    R_parent_joint: np.ndarray,
+    p_parent_joint: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``(R_world_joint, p_world_joint, θ)`` of every joint (index 0: the world).
+
+    ``θ`` has one entry per joint (root and world: 0); continuous joints read their
+    angle from ``(cos, sin)`` in ``q``.
+    """
+    nj = parent.shape[0]
+    R_w = np.empty((nj, 3, 3))
+    p_w = np.zeros((nj, 3))
+    theta = np.zeros(nj)
+    R_loc = np.empty((3, 3))
+    p_loc = np.empty(3)
+    Rj = np.empty((3, 3))
+    for i in range(3):
+        for k in range(3):
+            R_w[0, i, k] = 1.0 if i == k else 0.0
+    for j in range(1, nj):
+        k = kind[j]
+        iq = idx_q[j]
+        p_loc[:] = 0.0
+        if k == ROOT:
+            p_loc[0], p_loc[1], p_loc[2] = q[iq], q[iq + 1], q[iq + 2]
+            quaternion_matrix(q[iq + 3], q[iq + 4], q[iq + 5], q[iq + 6], R_loc)
+        elif k == REVOLUTE:
+            theta[j] = q[iq]
+            rotation_about(axis[j], math.cos(q[iq]), math.sin(q[iq]), R_loc)
+        elif k == CONTINUOUS:
+            c, s = q[iq], q[iq + 1]
+            theta[j] = math.atan2(s, c)
+            norm = math.sqrt(c * c + s * s)
+            rotation_about(axis[j], c / norm, s / norm, R_loc)
+        else:  # PRISMATIC
+            theta[j] = q[iq]
+            for a in range(3):
+                p_loc[a] = axis[j, a] * q[iq]
+            for a in range(3):
+                for b in range(3):
+                    R_loc[a, b] = 1.0 if a == b else 0.0
+        par = parent[j]
+        # R_j = R_par · R_pj;  p = p_par + R_par p_pj + R_j p_loc;  R_w[j] = R_j · R_loc
+        for a in range(3):
+            for b in range(3):
+                acc = 0.0
+                for c in range(3):
+                    acc += R_w[par, a, c] * R_parent_joint[j, c, b]
+                Rj[a, b] = acc
+        for a in range(3):
+            acc = p_w[par, a]
+            for c in range(3):
+                acc += R_w[par, a, c] * p_parent_joint[j, c] + Rj[a, c] * p_loc[c]
+            p_w[j, a] = acc
+            for b in range(3):
+                acc = 0.0
+                for c in range(3):
+                    acc += Rj[a, c] * R_loc[c, b]
+                R_w[j, a, b] = acc
+    return R_w, p_w, theta
+
+
+@kernel
+def log3(R: np.ndarray) -> np.ndarray:
+    """Rotation vector ``ω`` with ``exp(ω^) = R``, ``‖ω‖ ∈ [0, π]`` (accurate near 0 and π)."""
+    w = np.empty(3)
+    w[0] = R[2, 1] - R[1, 2]
+    w[1] = R[0, 2] - R[2, 0]
+    w[2] = R[1, 0] - R[0, 1]
+    c = 0.5 * (R[0, 0] + R[1, 1] + R[2, 2] - 1.0)
+    s = 0.5 * math.sqrt(w[0] * w[0] + w[1] * w[1] + w[2] * w[2])
+    angle = math.atan2(s, c)
+    if angle < 1e-4:  # θ/(2 sin θ) = ½ (1 + θ²/6 + 7θ⁴/360) + O(θ⁶)
+        a2 = angle * angle
+        return w * (0.5 * (1.0 + a2 / 6.0 + 7.0 * a2 * a2 / 360.0))
+    if angle < math.pi - 1e-3:
+        return w * (angle / (2.0 * s))
+    # Near π the skew part vanishes: the axis comes from the symmetric part.
+    axis = np.empty(3)
+    k = 0
+    for i in range(1, 3):
+        if R[i, i] > R[k, k]:
+            k = i
+    axis[k] = math.sqrt(max(0.0, (R[k, k] - c) / (1.0 - c)))
+    for i in range(3):
+        if i != k:
+            axis[i] = (R[i, k] + R[k, i]) / (2.0 * (1.0 - c) * axis[k])
+    norm = math.sqrt(axis[0] ** 2 + axis[1] ** 2 + axis[2] ** 2)
+    if axis[0] * w[0] + axis[1] * w[1] + axis[2] * w[2] < 0.0:
+        norm = -norm
+    return axis * (angle / norm)
+
+
+@kernel
+def point_box_distance(
+    x: float, y: float, z: float, center: np.ndarray, R: np.ndarray, half: np.ndarray
+) -> float:
+    """Distance from the point ``(x, y, z)`` to the solid box (0 inside)."""
+    dx, dy, dz = x - center[0], y - center[1], z - center[2]
+    d2 = 0.0
+    for i in range(3):
+        excess = abs(R[0, i] * dx + R[1, i] * dy + R[2, i] * dz) - half[i]
+        if excess > 0.0:
+            d2 += excess * excess
+    return math.sqrt(d2)
+
+
+@kernel
+def _segment_point(a: np.ndarray, R_a: np.ndarray, half_length: float, x: np.ndarray) -> float:
+    """Distance from ``x`` to the segment ``a ± half_length · z_a`` (``z_a = R_a[:, 2]``)."""
+    ux, uy, uz = R_a[0, 2], R_a[1, 2], R_a[2, 2]
+    t = (x[0] - a[0]) * ux + (x[1] - a[1]) * uy + (x[2] - a[2]) * uz
+    t = min(max(t, -half_length), half_length)
+    ex, ey, ez = x[0] - a[0] - t * ux, x[1] - a[1] - t * uy, x[2] - a[2] - t * uz
+    return math.sqrt(ex * ex + ey * ey + ez * ez)
+
+
+@kernel
+def _segment_box(
+    a: np.ndarray,
+    R_a: np.ndarray,
+    half_length: float,
+    center: np.ndarray,
+    R: np.ndarray,
+    half: np.ndarray,
+) -> float:
+    """Lower bound of the distance from the segment ``a ± half_length · z_a`` to a box.
+
+    ``f(t) = dist(a + t z_a, box)`` is convex and 1-Lipschitz: golden-section search.
+    """
+    u = (R_a[0, 2], R_a[1, 2], R_a[2, 2])
+    lo, hi = -half_length, half_length
+    g = 0.5 * (math.sqrt(5.0) - 1.0)
+    x1 = hi - g * (hi - lo)
+    x2 = lo + g * (hi - lo)
+    f1 = point_box_distance(a[0] + x1 * u[0], a[1] + x1 * u[1], a[2] + x1 * u[2], center, R, half)
+    f2 = point_box_distance(a[0] + x2 * u[0], a[1] + x2 * u[1], a[2] + x2 * u[2], center, R, half)
+    while hi - lo > GOLDEN_BRACKET:
+        if f1 <= f2:
+            hi, x2, f2 = x2, x1, f1
+            x1 = hi - g * (hi - lo)
+            f1 = point_box_distance(
+                a[0] + x1 * u[0], a[1] + x1 * u[1], a[2] + x1 * u[2], center, R, half
+            )
+        else:
+            lo, x1, f1 = x1, x2, f2
+            x2 = lo + g * (hi - lo)
+            f2 = point_box_distance(
+                a[0] + x2 * u[0], a[1] + x2 * u[1], a[2] + x2 * u[2], center, R, half
+            )
+        if f1 == 0.0 or f2 == 0.0:  # the segment enters the box: the distance is 0
+            return 0.0
+    best = min(f1, f2)
+    # f is 1-Lipschitz in t and the minimiser is inside [lo, hi]: subtract the bracket.
+    return best - (hi - lo)
+
+
+@kernel
+def sphere_distance(
+    c: np.ndarray,
+    radius: float,
+    center: np.ndarray,
+    R: np.ndarray,
+    kind: int,
+    size: np.ndarray,
+    out: np.ndarray,
+) -> float:
+    """Signed distance from a sphere ``(c, radius)`` to a sphere/box/cylinder/capsule.
+
+    ``size``: sphere ``(r, ·, ·)``, box half sides, cylinder/capsule ``(r, half length, ·)``
+    along the shape's local z. Writes the shape's witness point to ``out[0:3]``, the
+    sphere's to ``out[3:6]`` and the unit normal shape → sphere to ``out[6:9]``. With
+    the sphere's centre inside the shape the distance is minus the penetration depth
+    along the shallowest direction (what an exact penetration query returns).
+    """
+    # centre in the shape's frame
+    d0, d1, d2 = c[0] - center[0], c[1] - center[1], c[2] - center[2]
+    x = R[0, 0] * d0 + R[1, 0] * d1 + R[2, 0] * d2
+    y = R[0, 1] * d0 + R[1, 1] * d1 + R[2, 1] * d2
+    z = R[0, 2] * d0 + R[1, 2] * d1 + R[2, 2] * d2
+    # closest local point (px, py, pz) and, if inside, the escape normal (ex, ey, ez)
+    inside = False
+    ex = ey = ez = 0.0
+    depth = 0.0
+    if kind == SHAPE_SPHERE:
+        rho = math.sqrt(x * x + y * y + z * z)
+        r = size[0]
+        if rho > r:
+            px, py, pz = x * r / rho, y * r / rho, z * r / rho
+        else:
+            inside = True
+            depth = r - rho
+            if rho > 0.0:
+                ex, ey, ez = x / rho, y / rho, z / rho
+            else:
+                ex, ey, ez = 0.0, 0.0, 1.0
+    elif kind == SHAPE_BOX:
+        hx, hy, hz = size[0], size[1], size[2]
+        px, py, pz = min(max(x, -hx), hx), min(max(y, -hy), hy), min(max(z, -hz), hz)
+        if px == x and py == y and pz == z:
+            inside = True
+            depth = hx - abs(x)
+            ex = 1.0 if x >= 0.0 else -1.0
+            if hy - abs(y) < depth:
+                depth = hy - abs(y)
+                ex, ey = 0.0, (1.0 if y >= 0.0 else -1.0)
+            if hz - abs(z) < depth:
+                depth = hz - abs(z)
+                ex, ey, ez = 0.0, 0.0, (1.0 if z >= 0.0 else -1.0)
+    elif kind == SHAPE_CYLINDER:
+        r, h = size[0], size[1]
+        rho = math.sqrt(x * x + y * y)
+        scale = r / rho if rho > r else 1.0
+        px, py, pz = x * scale, y * scale, min(max(z, -h), h)
+        if rho <= r and abs(z) <= h:
+            inside = True
+            if r - rho < h - abs(z):
+                depth = r - rho
+                if rho > 0.0:
+                    ex, ey = x / rho, y / rho
+                else:
+                    ex = 1.0
+            else:
+                depth = h - abs(z)
+                ez = 1.0 if z >= 0.0 else -1.0
+    else:  # capsule: the segment's closest point, then a sphere around it
+        r, h = size[0], size[1]
+        t = min(max(z, -h), h)
+        rho = math.sqrt(x * x + y * y + (z - t) * (z - t))
+        if rho > r:
+            px, py, pz = x * r / rho, y * r / rho, t + (z - t) * r / rho
+        else:
+            inside = True
+            depth = r - rho
+            if rho > 0.0:
+                ex, ey, ez = x / rho, y / rho, (z - t) / rho
+            else:
+                ex = 1.0
+    if inside:
+        dist = -depth - radius
+        nx, ny, nz = ex, ey, ez
+        px, py, pz = x + depth * ex, y + depth * ey, z + depth * ez  # on the surface
+    else:
+        gx, gy, gz = x - px, y - py, z - pz
+        norm = math.sqrt(gx * gx + gy * gy + gz * gz)
+        dist = norm - radius
+        nx, ny, nz = gx / norm, gy / norm, gz / norm
+    for a in range(3):
+        n_w = R[a, 0] * nx + R[a, 1] * ny + R[a, 2] * nz
+        p_w = center[a] + R[a, 0] * px + R[a, 1] * py + R[a, 2] * pz
+        out[a] = p_w
+        out[6 + a] = n_w
+        out[3 + a] = c[a] - radius * n_w
+    return dist
+
+
+@kernel
+def clearance_distances(
+    R_w: np.ndarray,
+    p_w: np.ndarray,
+    shape_joint: np.ndarray,
+    shape_R: np.ndarray,
+    shape_p: np.ndarray,
+    shape_kind: np.ndarray,
+    shape_size: np.ndarray,
+    pair_first: np.ndarray,
+    pair_second: np.ndarray,
+    proxy_a: np.ndarray,
+    proxy_b: np.ndarray,
+    a_size: np.ndarray,
+    b_box: np.ndarray,
+    b_size: np.ndarray,
+    obstacle: int,
+    obstacle_center: np.ndarray,
+    obstacle_radius: float,
+    threshold: float,
+):
+    """Pair distances [m], witnesses and which pairs still need an exact query (coal).
+
+    Pairs with a sphere on one side and a sphere, box, cylinder or capsule on the other
+    are computed exactly here (:func:`sphere_distance`). Every other pair gets a lower
+    bound from its proxies: side ``a`` a capsule (radius ``a_size[k, 0]``, half length
+    ``a_size[k, 1]``, 0: a sphere), side ``b`` a box (``b_box[k]``, half sides
+    ``b_size[k]``) or a sphere (radius ``b_size[k, 0]``); if the bound is below
+    ``threshold`` the pair is flagged for coal. Returns ``(distance, witness (m, 9),
+    needs_exact)``; witness rows hold the first body's point, the second's, and the
+    unit normal first → second (coal's convention).
+    """
+    m = proxy_a.shape[0]
+    distance = np.empty(m)
+    witness = np.zeros((m, 9))
+    needs_exact = np.zeros(m, dtype=np.bool_)
+    ng = shape_joint.shape[0]
+    centers = np.empty((ng, 3))  # proxy centres
+    rotations = np.empty((ng, 3, 3))
+    for g in range(ng):
+        if g == obstacle:
+            for a in range(3):
+                centers[g, a] = obstacle_center[a]
+                for b in range(3):
+                    rotations[g, a, b] = 1.0 if a == b else 0.0
+            continue
+        j = shape_joint[g]
+        for a in range(3):
+            acc = p_w[j, a]
+            for c in range(3):
+                acc += R_w[j, a, c] * shape_p[g, c]
+            centers[g, a] = acc
+            for b in range(3):
+                acc = 0.0
+                for c in range(3):
+                    acc += R_w[j, a, c] * shape_R[g, c, b]
+                rotations[g, a, b] = acc
+    tmp = np.empty(9)
+    for k in range(m):
+        g1, g2 = pair_first[k], pair_second[k]
+        k1 = SHAPE_SPHERE if g1 == obstacle else shape_kind[g1]
+        k2 = SHAPE_SPHERE if g2 == obstacle else shape_kind[g2]
+        if k2 == SHAPE_SPHERE and k1 <= SHAPE_CAPSULE:  # sphere second: shape → sphere
+            r2 = obstacle_radius if g2 == obstacle else shape_size[g2, 0]
+            size1 = shape_size[g1]
+            if g1 == obstacle:
+                size1 = np.array([obstacle_radius, 0.0, 0.0])
+            distance[k] = sphere_distance(
+                centers[g2], r2, centers[g1], rotations[g1], k1, size1, witness[k]
+            )
+            continue
+        if k1 == SHAPE_SPHERE and k2 <= SHAPE_CAPSULE:  # sphere first: swap, flip the normal
+            r1 = obstacle_radius if g1 == obstacle else shape_size[g1, 0]
+            distance[k] = sphere_distance(
+                centers[g1], r1, centers[g2], rotations[g2], k2, shape_size[g2], tmp
+            )
+            for a in range(3):
+                witness[k, a] = tmp[3 + a]
+                witness[k, 3 + a] = tmp[a]
+                witness[k, 6 + a] = -tmp[6 + a]
+            continue
+        a, b = proxy_a[k], proxy_b[k]
+        ra = obstacle_radius if a == obstacle else a_size[k, 0]
+        hl = a_size[k, 1]
+        ca = centers[a]
+        if b_box[k]:
+            # The capsule's bounding sphere first (1 evaluation); the segment search only
+            # when that bound is not enough to rule the pair out.
+            d = point_box_distance(ca[0], ca[1], ca[2], centers[b], rotations[b], b_size[k]) - hl
+            if hl > 0.0 and d - ra < threshold:
+                d = _segment_box(ca, rotations[a], hl, centers[b], rotations[b], b_size[k])
+            distance[k] = d - ra
+        else:
+            rb = obstacle_radius if b == obstacle else b_size[k, 0]
+            distance[k] = _segment_point(ca, rotations[a], hl, centers[b]) - ra - rb
+        needs_exact[k] = distance[k] < threshold
+    return distance, witness, needs_exact
+
+
+@kernel
+def forward(
+    q,
+    parent,
+    kind,
+    idx_q,
+    axis,
+    R_parent_joint,
+    p_parent_joint,
+    frame_joint,
+    R_joint_frame,
+    p_joint_frame,
+    shape_joint,
+    shape_R,
+    shape_p,
+    shape_kind,
+    shape_size,
+    pair_first,
+    pair_second,
+    proxy_a,
+    proxy_b,
+    a_size,
+    b_box,
+    b_size,
+    obstacle,
+    obstacle_center,
+    obstacle_radius,
+    threshold,
+):
+    """Joint poses, joint coordinates, one frame's pose and the clearance distances.
+
+    Returns ``(R_world_joint, p_world_joint, θ per joint, R_world_frame, p_world_frame,
+    distance, witness, needs_exact)`` (see :func:`clearance_distances`): one compiled
+    call for everything the step reads from the geometry.
+    """
+    R_w, p_w, theta = forward_kinematics(
+        q, parent, kind, idx_q, axis, R_parent_joint, p_parent_joint
+    )
+    R_f = matmul(R_w[frame_joint], R_joint_frame)
+    p_f = p_w[frame_joint] + matvec(R_w[frame_joint], p_joint_frame)
+    distance, witness, needs_exact = clearance_distances(
+        R_w,
+        p_w,
+        shape_joint,
+        shape_R,
+        shape_p,
+        shape_kind,
+        shape_size,
+        pair_first,
+        pair_second,
+        proxy_a,
+        proxy_b,
+        a_size,
+        b_box,
+        b_size,
+        obstacle,
+        obstacle_center,
+        obstacle_radius,
+        threshold,
+    )
+    return R_w, p_w, theta, R_f, p_f, distance, witness, needs_exact

@@ -1,0 +1,217 @@
+"""Small dense linear algebra, compiled (numba), for the planner's fixed-size matrices.
+
+The planner's matrices are tiny (3–9 rows, 6–14 columns). Calling LAPACK from Python
+costs 2–5 µs per call in overhead alone, more than the arithmetic; these kernels run
+inside one compiled step instead. Each is checked against LAPACK/numpy in
+``tests/test_kernels.py``.
+
+- :func:`lu_solve`: ``A⁻¹ B`` by LU with partial pivoting;
+- :func:`cholesky_solve`: ``H⁻¹ g`` for symmetric positive definite ``H``;
+- :func:`svd_thin`: ``A = U diag(σ) Vᵗ`` for ``m ≤ n`` by one-sided Jacobi (Hestenes) on
+  ``Aᵗ``: accurate to round-off in every singular value, σ descending.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from . import kernel
+
+JACOBI_SWEEPS = 60  # one-sided Jacobi converges quadratically: < 10 sweeps in practice
+
+
+@kernel
+def matmul(A: np.ndarray, B: np.ndarray) -> np.ndarray:
+    """``A B`` by plain loops (any layout; the sizes here are below BLAS's break-even)."""
+    m, k = A.shape
+    n = B.shape[1]
+    C = np.zeros((m, n))
+    for i in range(m):
+        for p in range(k):
+            a = A[i, p]
+            if a != 0.0:
+                for j in range(n):
+                    C[i, j] += a * B[p, j]
+    return C
+
+
+@kernel
+def matvec(A: np.ndarray, x: np.ndarray) -> np.ndarray:
+    """``A x``."""
+    m, k = A.shape
+    y = np.zeros(m)
+    for i in range(m):
+        s = 0.0
+        for p in range(k):
+            s += A[i, p] * x[p]
+        y[i] = s
+    return y
+
+
+@kernel
+def tmatvec(A: np.ndarray, x: np.ndarray) -> np.ndarray:
+    """``Aᵗ x``."""
+    m, k = A.shape
+    y = np.zeros(k)
+    for i in range(m):
+        xi = x[i]
+        if xi != 0.0:
+            for p in range(k):
+                y[p] += A[i, p] * xi
+    return y
+
+
+@kernel
+def lu_solve(A: np.ndarray, B: np.ndarray) -> tuple[np.ndarray, bool]:
+    """``(A⁻¹ B, ok)`` by LU with partial pivoting; ``ok`` is False for a singular ``A``."""
+    n = A.shape[0]
+    k = B.shape[1]
+    M = A.copy()
+    X = B.copy()
+    for c in range(n):
+        piv = c
+        best = abs(M[c, c])
+        for r in range(c + 1, n):
+            if abs(M[r, c]) > best:
+                best = abs(M[r, c])
+                piv = r
+        if best == 0.0:
+            return X, False
+        if piv != c:
+            for j in range(n):
+                M[c, j], M[piv, j] = M[piv, j], M[c, j]
+            for j in range(k):
+                X[c, j], X[piv, j] = X[piv, j], X[c, j]
+        inv = 1.0 / M[c, c]
+        for r in range(c + 1, n):
+            f = M[r, c] * inv
+            if f != 0.0:
+                for j in range(c + 1, n):
+                    M[r, j] -= f * M[c, j]
+                for j in range(k):
+                    X[r, j] -= f * X[c, j]
+    for c in range(n - 1, -1, -1):
+        inv = 1.0 / M[c, c]
+        for j in range(k):
+            s = X[c, j]
+            for p in range(c + 1, n):
+                s -= M[c, p] * X[p, j]
+            X[c, j] = s * inv
+    return X, True
+
+
+@kernel
+def cholesky_solve(H: np.ndarray, g: np.ndarray) -> tuple[np.ndarray, bool]:
+    """``(H⁻¹ g, ok)`` for symmetric positive definite ``H`` (lower Cholesky factor)."""
+    n = H.shape[0]
+    L = np.zeros((n, n))
+    for j in range(n):
+        s = H[j, j]
+        for p in range(j):
+            s -= L[j, p] * L[j, p]
+        if not s > 0.0:  # also catches NaN
+            return np.zeros(n), False
+        d = math.sqrt(s)
+        L[j, j] = d
+        for i in range(j + 1, n):
+            s = H[i, j]
+            for p in range(j):
+                s -= L[i, p] * L[j, p]
+            L[i, j] = s / d
+    y = np.empty(n)
+    for i in range(n):
+        s = g[i]
+        for p in range(i):
+            s -= L[i, p] * y[p]
+        y[i] = s / L[i, i]
+    x = np.empty(n)
+    for i in range(n - 1, -1, -1):
+        s = y[i]
+        for p in range(i + 1, n):
+            s -= L[p, i] * x[p]
+        x[i] = s / L[i, i]
+    return x, True
+
+
+@kernel
+def svd_thin(A: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Thin SVD ``A = U diag(σ) Vᵗ`` of an ``m × n`` matrix with ``m ≤ n``.
+
+    Returns ``U`` (m, m), ``σ`` (m,) descending, ``Vᵗ`` (m, n). One-sided Jacobi on
+    ``B = Aᵗ``: rotations ``W`` orthogonalise B's columns, ``Aᵗ W = B``, so ``A = W Bᵗ``
+    with ``σ_i = ‖b_i‖`` and ``v_i = b_i / σ_i``. Rows of ``Vᵗ`` for ``σ_i = 0`` are 0.
+    """
+    m, n = A.shape
+    scale = 0.0  # work on A / max|a_ij|: no under- or overflow in the squared norms
+    for i in range(m):
+        for j in range(n):
+            scale = max(scale, abs(A[i, j]))
+    B = np.empty((n, m))
+    inv_scale = 1.0 / scale if scale > 0.0 else 0.0
+    for i in range(m):
+        for j in range(n):
+            B[j, i] = A[i, j] * inv_scale
+    W = np.eye(m)
+    eps = 1e-15
+    for _ in range(JACOBI_SWEEPS):
+        rotated = False
+        for p in range(m - 1):
+            for q in range(p + 1, m):
+                alpha = 0.0
+                beta = 0.0
+                gamma = 0.0
+                for i in range(n):
+                    bp = B[i, p]
+                    bq = B[i, q]
+                    alpha += bp * bp
+                    beta += bq * bq
+                    gamma += bp * bq
+                if abs(gamma) <= eps * math.sqrt(alpha * beta) or gamma == 0.0:
+                    continue
+                rotated = True
+                zeta = (beta - alpha) / (2.0 * gamma)
+                t = (1.0 if zeta >= 0.0 else -1.0) / (abs(zeta) + math.sqrt(1.0 + zeta * zeta))
+                c = 1.0 / math.sqrt(1.0 + t * t)
+                s = c * t
+                for i in range(n):
+                    bp = B[i, p]
+                    bq = B[i, q]
+                    B[i, p] = c * bp - s * bq
+                    B[i, q] = s * bp + c * bq
+                for i in range(m):
+                    wp = W[i, p]
+                    wq = W[i, q]
+                    W[i, p] = c * wp - s * wq
+                    W[i, q] = s * wp + c * wq
+        if not rotated:
+            break
+    sigma = np.empty(m)
+    for j in range(m):
+        s2 = 0.0
+        for i in range(n):
+            s2 += B[i, j] * B[i, j]
+        sigma[j] = math.sqrt(s2)  # of the scaled matrix; Vᵗ below needs it unscaled
+    order = np.argsort(-sigma)
+    U = np.empty((m, m))
+    Vt = np.zeros((m, n))
+    sig = np.empty(m)
+    for k in range(m):
+        j = order[k]
+        sig[k] = sigma[j] * scale
+        for i in range(m):
+            U[i, k] = W[i, j]
+        if sigma[j] > 0.0:
+            inv = 1.0 / sigma[j]
+            for i in range(n):
+                Vt[k, i] = B[i, j] * inv
+    return U, sig, Vt
+
+
+@kernel
+def singular_values(A: np.ndarray) -> np.ndarray:
+    """Singular values of ``A`` (any shape), descending."""
+    if A.shape[0] <= A.shape[1]:
+        return svd_thin(A)[1]
+    return svd_thin(np.ascontiguousarray(A.T))[1]

@@ -1,0 +1,322 @@
+"""Compiled kernels against their references: LAPACK, pinocchio, coal and the numpy planner."""
+
+from __future__ import annotations
+
+import numpy as np
+import pinocchio as pin
+import pytest
+from conftest import random_q
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from hypothesis.extra.numpy import arrays
+
+from space_teleop.planner.compiled import CompiledStep
+from space_teleop.planner.kernels import geometry as kgeo
+from space_teleop.planner.kernels import linalg
+from space_teleop.planner.planner import Planner
+from space_teleop.planner.simulator import Simulator
+from space_teleop.planner.types import Targets
+
+finite = st.floats(min_value=-10.0, max_value=10.0, allow_nan=False)
+
+
+# --- linear algebra ---------------------------------------------------------------
+@settings(max_examples=60, deadline=None)
+@given(
+    st.integers(1, 6).flatmap(
+        lambda m: st.integers(m, 12).flatmap(lambda n: arrays(float, (m, n), elements=finite))
+    )
+)
+def test_svd_matches_lapack(A):
+    """Singular values to 1e-12·σ_max; U Σ Vᵗ rebuilds A to 1e-12·σ_max; U, V orthonormal.
+
+    One-sided Jacobi is backward stable (error O(ε‖A‖) with a small constant).
+    """
+    U, sigma, Vt = linalg.svd_thin(A)
+    ref = np.linalg.svd(A, compute_uv=False)
+    scale = max(float(ref[0]), 1e-300)
+    assert np.all(np.diff(sigma) <= 1e-12 * scale)
+    np.testing.assert_allclose(sigma, ref, rtol=0, atol=1e-12 * scale)
+    np.testing.assert_allclose(U @ np.diag(sigma) @ Vt, A, rtol=0, atol=1e-12 * scale)
+    np.testing.assert_allclose(U.T @ U, np.eye(A.shape[0]), atol=1e-12)
+    keep = sigma > 1e-10 * scale  # rows of Vᵗ are defined for non-zero σ only
+    np.testing.assert_allclose(Vt[keep] @ Vt[keep].T, np.eye(int(keep.sum())), atol=1e-9)
+
+
+def test_svd_of_rank_deficient_and_zero_matrices():
+    rng = np.random.default_rng(0)
+    A = rng.normal(size=(3, 2)) @ rng.normal(size=(2, 7))  # rank 2
+    sigma = linalg.svd_thin(A)[1]
+    assert sigma[2] < 1e-14 * sigma[0]
+    U, sigma, Vt = linalg.svd_thin(np.zeros((3, 5)))
+    assert np.all(sigma == 0.0) and np.all(Vt == 0.0)
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.integers(1, 8), st.integers(0, 2**32 - 1))
+def test_lu_and_cholesky_solve(n, seed):
+    """Relative residuals below 1e-12 for well-conditioned systems (κ ≤ 1e3 here)."""
+    rng = np.random.default_rng(seed)
+    Q = np.linalg.qr(rng.normal(size=(n, n)))[0]
+    A = Q @ np.diag(rng.uniform(1e-3, 1.0, n)) @ np.linalg.qr(rng.normal(size=(n, n)))[0]
+    B = rng.normal(size=(n, 3))
+    X, ok = linalg.lu_solve(A, B)
+    assert ok
+    np.testing.assert_allclose(X, np.linalg.solve(A, B), rtol=0, atol=1e-9 * np.abs(X).max())
+    H = A @ A.T + 1e-3 * np.eye(n)
+    g = rng.normal(size=n)
+    x, ok = linalg.cholesky_solve(H, g)
+    assert ok
+    np.testing.assert_allclose(x, np.linalg.solve(H, g), rtol=0, atol=1e-9 * np.abs(x).max())
+
+
+def test_singular_systems_are_reported():
+    assert not linalg.lu_solve(np.zeros((3, 3)), np.ones((3, 1)))[1]
+    assert not linalg.cholesky_solve(-np.eye(3), np.ones(3))[1]
+    assert not linalg.cholesky_solve(np.full((2, 2), np.nan), np.ones(2))[1]
+
+
+# --- geometry ---------------------------------------------------------------------
+def test_forward_kinematics_matches_pinocchio(robot):
+    """Every joint pose and the end-effector frame to 1e-12 (both robots, random q)."""
+    step = CompiledStep(robot, Planner(robot).clearance)
+    jt = step.joints
+    rng = np.random.default_rng(1)
+    data = robot.model.createData()
+    for _ in range(10):
+        q = random_q(robot, rng)
+        R_w, p_w, theta = kgeo.forward_kinematics(
+            q, jt.parent, jt.kind, jt.idx_q, jt.axis, jt.R_parent_joint, jt.p_parent_joint
+        )
+        pin.framesForwardKinematics(robot.model, data, q)
+        for j in range(1, robot.model.njoints):
+            np.testing.assert_allclose(R_w[j], data.oMi[j].rotation, atol=1e-12)
+            np.testing.assert_allclose(p_w[j], data.oMi[j].translation, atol=1e-12)
+        np.testing.assert_allclose(theta[2:], robot.theta(q), atol=1e-12)
+
+
+def test_support_table_matches_pinocchio_jacobians(robot):
+    """Columns outside a joint's support are exactly zero in its pinocchio Jacobian."""
+    step = CompiledStep(robot, Planner(robot).clearance)
+    q = random_q(robot, np.random.default_rng(2))
+    data = robot.model.createData()
+    pin.computeJointJacobians(robot.model, data, q)
+    for j in range(1, robot.model.njoints):
+        J = pin.getJointJacobian(robot.model, data, j, pin.WORLD)
+        moving = np.abs(J).max(axis=0) > 0.0
+        assert np.array_equal(moving, step.joints.support[j] & moving)
+        assert moving[step.joints.support[j]].all()
+
+
+def _rotation(rng: np.random.Generator, angle: float | None = None) -> np.ndarray:
+    axis = rng.normal(size=3)
+    axis /= np.linalg.norm(axis)
+    a = rng.uniform(0.0, np.pi) if angle is None else angle
+    return pin.exp3(a * axis)
+
+
+@pytest.mark.parametrize("angle", [None, 0.0, 1e-9, 1e-5, 1e-3, np.pi - 1e-4, np.pi - 1e-8, np.pi])
+def test_log3_matches_pinocchio(angle):
+    """To 1e-9 rad (pin.log3's own accuracy near π is about 1e-8: compare rotations there)."""
+    rng = np.random.default_rng(3)
+    for _ in range(20):
+        R = _rotation(rng, angle)
+        w = kgeo.log3(R)
+        assert np.linalg.norm(w) <= np.pi + 1e-12
+        np.testing.assert_allclose(pin.exp3(w), R, atol=1e-9)
+        if angle is None or angle < 3.0:
+            np.testing.assert_allclose(w, pin.log3(R), atol=1e-9)
+
+
+def _coal_pair(shape, R: np.ndarray, p: np.ndarray, center: np.ndarray, radius: float):
+    import coal
+
+    request = coal.DistanceRequest()
+    request.gjk_tolerance = 1e-10
+    request.enable_signed_distance = True
+    result = coal.DistanceResult()
+    d = coal.distance(
+        shape,
+        coal.Transform3s(R, p),
+        coal.Sphere(radius),
+        coal.Transform3s(np.eye(3), center),
+        request,
+        result,
+    )
+    return d, result
+
+
+@pytest.mark.parametrize("kind", ["sphere", "box", "cylinder", "capsule"])
+def test_sphere_distance_matches_coal(kind):
+    """Distance, witness points and normal vs coal (GJK/EPA tolerance 1e-10), incl. overlap.
+
+    Separated: 1e-8 m. Overlapping with the sphere's centre outside the shape: the same
+    formula, 1e-8 m. Centre inside: both report minus the penetration depth (EPA's
+    tolerance here is looser, 1e-6 m).
+    """
+    import coal
+
+    rng = np.random.default_rng(4)
+    sizes = {
+        "sphere": (0.3, 0, 0),
+        "box": (0.3, 0.2, 0.5),
+        "cylinder": (0.1, 0.3, 0),
+        "capsule": (0.1, 0.3, 0),
+    }
+    size = np.array(sizes[kind], dtype=float)
+    shape = {
+        "sphere": lambda: coal.Sphere(size[0]),
+        "box": lambda: coal.Box(*(2 * size)),
+        "cylinder": lambda: coal.Cylinder(size[0], 2 * size[1]),
+        "capsule": lambda: coal.Capsule(size[0], 2 * size[1]),
+    }[kind]()
+    code = {"sphere": 0, "box": 1, "cylinder": 2, "capsule": 3}[kind]
+    checked = 0
+    for _ in range(300):
+        R, p = _rotation(rng), rng.normal(scale=0.2, size=3)
+        center = p + rng.normal(scale=0.5, size=3)
+        radius = rng.uniform(0.02, 0.3)
+        out = np.zeros(9)
+        d = kgeo.sphere_distance(center, radius, p, R, code, size, out)
+        d_ref, res = _coal_pair(shape, R, p, center, radius)
+        tol = 1e-8 if d > -radius else 1e-6
+        assert d == pytest.approx(d_ref, abs=tol)
+        if d > 1e-6:  # witnesses and normal are unique when separated
+            np.testing.assert_allclose(out[0:3], res.getNearestPoint1(), atol=1e-7)
+            np.testing.assert_allclose(out[3:6], res.getNearestPoint2(), atol=1e-7)
+            np.testing.assert_allclose(out[6:9], res.normal, atol=1e-7)
+            checked += 1
+    assert checked > 50
+
+
+def test_broad_phase_never_misses_a_pair(robot):
+    """Seeded random configurations and obstacles: every pair the exact distance puts
+    inside the buffer is computed exactly (or flagged for coal), and every bound is
+    below coal's distance (clipped at 0: penetration depths are not bounded)."""
+    planner = Planner(robot)
+    step = planner._compiled
+    clearance = planner.clearance
+    s = planner.settings
+    rng = np.random.default_rng(5)
+    threshold = s.clearance_min + s.clearance_buffer + 1e-9
+    flagged = exact = 0
+    for _ in range(40):
+        q = random_q(robot, rng)
+        q[:3] = 0.0
+        theta = robot.theta(q)
+        targets = planner.default_targets(q)
+        targets.obstacle_center = rng.normal(scale=0.8, size=3)
+        targets.obstacle_radius = float(rng.uniform(0.05, 0.4))
+        dist, _, needs_exact = _forward(step, q, targets, threshold)[5:]
+        ctx = _context(planner, q, theta, targets)
+        reference = clearance.distances(ctx)
+        assert np.all(dist <= np.maximum(reference, 0.0) + 1e-9)
+        in_buffer = reference < threshold
+        computed = np.isclose(dist, reference, atol=1e-8)
+        assert np.all(computed[in_buffer] | needs_exact[in_buffer])
+        flagged += int(needs_exact.sum())
+        exact += int((computed & in_buffer & ~needs_exact).sum())
+    assert exact > 0  # the sphere pairs are exercised
+
+
+def _forward(step: CompiledStep, q, targets: Targets, threshold: float):
+    jt, pt = step.joints, step.proxies
+    return kgeo.forward(
+        q, jt.parent, jt.kind, jt.idx_q, jt.axis, jt.R_parent_joint, jt.p_parent_joint,
+        step.ee_joint, step.R_joint_ee, step.p_joint_ee, pt.shape_joint, pt.shape_R, pt.shape_p,
+        pt.shape_kind, pt.shape_size, pt.pair_first, pt.pair_second, pt.proxy_a, pt.proxy_b,
+        pt.a_size, pt.b_box, pt.b_size, step.clearance.obstacle_id,
+        np.asarray(targets.obstacle_center, dtype=float), float(targets.obstacle_radius), threshold,
+    )  # fmt: skip
+
+
+def _context(planner: Planner, q, theta, targets):
+    from space_teleop.planner.constraints.constraint import ConstraintContext
+    from space_teleop.planner.kinematics import compute_kinematics
+
+    kin = compute_kinematics(planner.robot, q, planner.h0)
+    return ConstraintContext(
+        planner.robot, kin, theta, planner.dtheta_prev, planner.lower, planner.upper, targets,
+        planner.settings,
+    )  # fmt: skip
+
+
+# --- the whole step ---------------------------------------------------------------
+SETTING_CASES = {
+    "default": {},
+    "orientation": {"ee_orientation_weight": 0.3},
+    "no-attitude": {"attitude_enabled": False},
+    "no-ee": {"ee_enabled": False},
+    "no-constraints": {
+        "joint_limits_enabled": False,
+        "velocity_limits_enabled": False,
+        "clearance_enabled": False,
+    },
+    "no-hard-stage": {"hard_stage": False},
+    "no-penalty": {"reaction_penalty": 0.0},
+}
+
+
+@pytest.mark.parametrize("solver", ["hybrid", "hybrid-uncompensated"])
+@pytest.mark.parametrize("case", list(SETTING_CASES))
+def test_compiled_step_equals_reference(robot, solver, case):
+    """Compiled and numpy paths give the same step along a closed-loop run.
+
+    800 steps at 1 kHz toward a far target with a joint range narrowed past its angle
+    and the obstacle at the end effector, so joint, speed and clearance rows switch on
+    and the hard stage engages. θ̇ agrees to 1e-9 rad/s (both solve the same normal
+    equations; the SVDs differ in method, ~1e-13 here); every reported activation to
+    1e-9, and margins of active rows to 1e-9.
+    """
+    compiled, reference = Planner(robot), Planner(robot, compiled=False)
+    for p in (compiled, reference):
+        p.set_solver(solver)
+        for name, value in SETTING_CASES[case].items():
+            setattr(p.settings, name, value)
+    q = robot.q_home()
+    theta = robot.theta(q)
+    bounded = [i for i, j in enumerate(robot.joints) if j.bounded]
+    i = bounded[len(bounded) // 2]
+    for p in (compiled, reference):
+        p.set_joint_range(i, min(theta[i] + 0.05, robot.upper[i]), robot.upper[i])
+    targets = reference.default_targets(q)
+    targets.obstacle_center = targets.p_world_ee + np.array([0.0, 0.0, 0.3])
+    targets.obstacle_radius = 0.2
+    targets.p_world_ee = targets.p_world_ee + np.array([0.4, -0.3, 0.2])
+    targets.R_world_base = pin.exp3(np.array([0.0, 0.0, 0.05]))
+    sim = Simulator(robot)
+    engaged = active = 0
+    for _ in range(800):
+        a = compiled.step(q, targets, 1e-3)
+        b = reference.step(q, targets, 1e-3)
+        np.testing.assert_allclose(a.dtheta, b.dtheta, rtol=0, atol=1e-9)
+        np.testing.assert_allclose(a.omega_base_world, b.omega_base_world, atol=1e-9)
+        np.testing.assert_allclose(a.attitude_error, b.attitude_error, atol=1e-12)
+        np.testing.assert_allclose(a.ee_position_error, b.ee_position_error, atol=1e-12)
+        assert a.constraints.names == b.constraints.names
+        np.testing.assert_allclose(a.constraints.activation, b.constraints.activation, atol=1e-9)
+        on = b.constraints.activation > 0
+        np.testing.assert_allclose(a.constraints.margin[on], b.constraints.margin[on], atol=1e-9)
+        assert a.hard_stage_engaged == b.hard_stage_engaged
+        assert a.hard_stage_attitude_exact == b.hard_stage_attitude_exact
+        assert a.ee_out_of_reach == b.ee_out_of_reach
+        assert a.attitude_residual == pytest.approx(b.attitude_residual, abs=1e-9)
+        engaged += a.hard_stage_engaged
+        active += int(on.sum())
+        q = sim.step(q, b.dtheta, 1e-3)
+    if case != "no-constraints":
+        assert active > 0  # constraint rows were exercised
+    if case != "no-hard-stage":
+        assert engaged > 0  # and so was the hard stage
+
+
+def test_settings_changes_reach_the_compiled_path(space_robot):
+    """A setting changed in place is used at the next step (packed values re-read)."""
+    planner = Planner(space_robot)
+    q = space_robot.q_home()
+    targets = planner.default_targets(q)
+    targets.p_world_ee = targets.p_world_ee + np.array([0.2, 0.0, 0.0])
+    fast = planner.step(q, targets, 1e-3).dtheta
+    planner.settings.ee_max_speed = 0.01
+    slow = planner.step(q, targets, 1e-3).dtheta
+    assert np.linalg.norm(slow) < 0.5 * np.linalg.norm(fast)
