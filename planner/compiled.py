@@ -201,45 +201,61 @@ class StepOutputs(NamedTuple):
     omega_cmd_world: np.ndarray
     attitude_residual: float
     attitude_error: np.ndarray
-    ee_error: np.ndarray  # (6,) position [m], orientation [rad]
+    ee_position_error: np.ndarray  # [m]
+    ee_orientation_error: np.ndarray  # [rad]
     margin: np.ndarray  # rows of the enabled constraint kinds, in report order
     activation: np.ndarray
     hard_stage_engaged: bool
     hard_stage_attitude_exact: bool
-    p_world_shoulder: np.ndarray
+    ee_out_of_reach: bool
+
+
+SHOULDER_JOINT = 2  # the arm's first joint: reach is measured from it
 
 
 class CompiledStep:
-    """Static tables plus the per-step sequence of pinocchio, coal and compiled calls."""
+    """Static tables plus the per-step sequence of pinocchio, coal and compiled calls.
 
-    def __init__(self, robot: RobotModel, clearance: Clearance) -> None:
+    ``reach`` [m] is the arm's reach from the shoulder (``ee_out_of_reach``).
+    """
+
+    def __init__(self, robot: RobotModel, clearance: Clearance, reach: float) -> None:
         self.robot = robot
         self.clearance = clearance
-        self.joints = joint_table(robot)
-        self.proxies = proxy_table(clearance)
+        self.joints = jt = joint_table(robot)
+        self.proxies = pt = proxy_table(clearance)
         frame = robot.model.frames[robot.ee_frame_id]
         self.ee_joint = int(frame.parentJoint)
         self.R_joint_ee = np.array(frame.placement.rotation)
         self.p_joint_ee = np.array(frame.placement.translation)
-        self.bounded = np.array(
-            [i for i, j in enumerate(robot.joints) if j.bounded], dtype=np.int64
-        )
+        bounded = [i for i, j in enumerate(robot.joints) if j.bounded]
+        self.bounded = np.array(bounded, dtype=np.int64)
         self.v_max = np.array(robot.velocity_limit, dtype=float)  # writable copy
-        self._settings_key: tuple[object, int] | None = None
-        self._packed = (np.zeros(len(SETTING_FIELDS)), np.zeros(len(FLAG_FIELDS), dtype=np.int64))
+        # The kernels' trailing (static) arguments, in their order.
+        self._forward_static = (
+            *(jt.parent, jt.kind, jt.idx_q, jt.axis, jt.R_parent_joint, jt.p_parent_joint),
+            *(pt.shape_joint, pt.shape_R, pt.shape_p, pt.shape_kind, pt.shape_size),
+            *(pt.pair_first, pt.pair_second, pt.proxy_a, pt.proxy_b, pt.a_size, pt.b_box),
+            *(pt.b_size, clearance.obstacle_id),
+        )
+        self._step_static = (
+            *(jt.support, self.ee_joint, self.R_joint_ee, self.p_joint_ee, self.v_max),
+            *(self.bounded, pt.pair_joints, SHOULDER_JOINT, float(reach), RANK_TOL),
+        )
+        self._packed_for: tuple[PlannerSettings, int] | None = None
+        self._values = np.zeros(len(SETTING_FIELDS))
+        self._flags = np.zeros(len(FLAG_FIELDS), dtype=np.int64)
+        self._threshold = 0.0
 
-    def _pack(self, s: PlannerSettings) -> tuple[np.ndarray, np.ndarray]:
-        key = (s, s.revision)
-        if (
-            self._settings_key is None
-            or key[0] is not self._settings_key[0]
-            or key[1] != self._settings_key[1]
-        ):
-            values = np.array([float(getattr(s, f)) for f in SETTING_FIELDS])
-            flags = np.array([int(bool(getattr(s, f))) for f in FLAG_FIELDS], dtype=np.int64)
-            self._packed = (values, flags)
-            self._settings_key = key
-        return self._packed
+    def _pack(self, s: PlannerSettings) -> None:
+        """Settings as the kernels read them, re-packed only when ``s`` changed."""
+        packed = self._packed_for
+        if packed is not None and packed[0] is s and packed[1] == s.revision:
+            return
+        self._values = np.array([float(getattr(s, f)) for f in SETTING_FIELDS])
+        self._flags = np.array([int(bool(getattr(s, f))) for f in FLAG_FIELDS], dtype=np.int64)
+        self._threshold = s.clearance_min + s.clearance_buffer + BROAD_PHASE_SLACK
+        self._packed_for = (s, s.revision)
 
     def exact_distances(
         self,
@@ -263,58 +279,31 @@ class CompiledStep:
     def step(
         self, planner: Planner, q: np.ndarray, targets: Targets, dt: float, compensate: bool
     ) -> StepOutputs:
-        robot, s = self.robot, planner.settings
-        model, data = robot.model, robot.data
+        """Read → kinematics → distances → solve: one planner step (no integration)."""
+        s = planner.settings
+        self._pack(s)
+        model, data = self.robot.model, self.robot.data
         q = np.ascontiguousarray(q, dtype=float)
-        values, flags = self._pack(s)
         A_G = pin.computeCentroidalMap(model, data, q)
-        pin.computeJointJacobians(model, data, q)
-        jt, pt = self.joints, self.proxies
-        center = np.asarray(targets.obstacle_center, dtype=float)
-        R_w, p_w, theta_all, R_ee, p_ee, distance, witness, needs_exact = kgeo.forward(
+        pin.computeJointJacobians(model, data, q)  # also data.oMi, which coal reads
+        R_w, p_w, theta, distance, witness, needs_exact, n_exact = kgeo.forward(
             q,
-            jt.parent,
-            jt.kind,
-            jt.idx_q,
-            jt.axis,
-            jt.R_parent_joint,
-            jt.p_parent_joint,
-            self.ee_joint,
-            self.R_joint_ee,
-            self.p_joint_ee,
-            pt.shape_joint,
-            pt.shape_R,
-            pt.shape_p,
-            pt.shape_kind,
-            pt.shape_size,
-            pt.pair_first,
-            pt.pair_second,
-            pt.proxy_a,
-            pt.proxy_b,
-            pt.a_size,
-            pt.b_box,
-            pt.b_size,
-            self.clearance.obstacle_id,
-            center,
+            np.asarray(targets.obstacle_center, dtype=float),
             float(targets.obstacle_radius),
-            s.clearance_min + s.clearance_buffer + BROAD_PHASE_SLACK,
+            self._threshold,
+            *self._forward_static,
         )
-        if s.clearance_enabled and needs_exact.any():
+        if n_exact and s.clearance_enabled:
             self.exact_distances(targets, distance, witness, needs_exact)
         out = hybrid_step(
             A_G,
             data.J,
-            jt.support,
-            self.ee_joint,
-            p_ee,
-            R_ee,
-            R_w[1],
+            R_w,
+            p_w,
+            theta,
             planner.h0,
-            theta_all[2:],
             planner.lower,
             planner.upper,
-            self.v_max,
-            self.bounded,
             np.asarray(targets.p_world_ee, dtype=float),
             np.asarray(targets.R_world_ee, dtype=float),
             np.asarray(targets.R_world_base, dtype=float),
@@ -322,14 +311,13 @@ class CompiledStep:
             np.asarray(targets.v_ref_world_ee, dtype=float),
             distance,
             witness,
-            pt.pair_joints,
-            values,
-            flags,
+            self._values,
+            self._flags,
             compensate,
             float(dt),
-            RANK_TOL,
+            *self._step_static,
         )
-        return StepOutputs(*out, p_w[2])
+        return StepOutputs._make(out)
 
 
 def warm_up() -> float:

@@ -137,9 +137,10 @@ class Planner:
         self.joint_position = JointPositionLimit(robot)
         self.joint_velocity = JointVelocityLimit(robot)
         self.clearance = Clearance(robot)
-        self._compiled = CompiledStep(robot, self.clearance) if compiled else None
         self._reach = self._estimate_reach()
+        self._compiled = CompiledStep(robot, self.clearance, self._reach) if compiled else None
         self._label_cache: dict[tuple[str, ...], tuple[tuple[str, ...], tuple[str, ...]]] = {}
+        self._compiled_labels: dict[tuple[bool, ...], tuple[tuple[str, ...], tuple[str, ...]]] = {}
 
     # --- settings -------------------------------------------------------------------
     def set_solver(self, name: str) -> None:
@@ -283,14 +284,13 @@ class Planner:
         """:meth:`step` through the compiled kernels (hybrid solvers, no override)."""
         s = self.settings
         out = self._compiled.step(self, q, targets, dt, compensate=s.solver == "hybrid")
-        kinds: list[Constraint] = []
-        if s.joint_limits_enabled:
-            kinds.append(self.joint_position)
-        if s.clearance_enabled:
-            kinds.append(self.clearance)
-        if s.velocity_limits_enabled:
-            kinds.append(self.joint_velocity)
-        names, row_kinds = self._labels_for(kinds)
+        enabled = (s.joint_limits_enabled, s.clearance_enabled, s.velocity_limits_enabled)
+        labels = self._compiled_labels.get(enabled)
+        if labels is None:
+            kinds = (self.joint_position, self.clearance, self.joint_velocity)
+            labels = self._labels_for([c for c, on in zip(kinds, enabled, strict=True) if on])
+            self._compiled_labels[enabled] = labels
+        names, row_kinds = labels
         report = ConstraintReport(names, row_kinds, out.margin, out.activation)
         dtheta = out.dtheta
         self.dtheta_prev = dtheta
@@ -300,12 +300,12 @@ class Planner:
             omega_cmd_world=out.omega_cmd_world,
             attitude_error=out.attitude_error,
             attitude_residual=out.attitude_residual,
-            ee_position_error=out.ee_error[:3],
-            ee_orientation_error=out.ee_error[3:],
-            ee_out_of_reach=_norm(targets.p_world_ee - out.p_world_shoulder) > self._reach,
+            ee_position_error=out.ee_position_error,
+            ee_orientation_error=out.ee_orientation_error,
+            ee_out_of_reach=out.ee_out_of_reach,
             constraints=report,
-            hard_stage_engaged=bool(out.hard_stage_engaged),
-            hard_stage_attitude_exact=bool(out.hard_stage_attitude_exact),
+            hard_stage_engaged=out.hard_stage_engaged,
+            hard_stage_attitude_exact=out.hard_stage_attitude_exact,
             solver=s.solver,
         )
 

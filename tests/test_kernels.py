@@ -79,7 +79,7 @@ def test_singular_systems_are_reported():
 # --- geometry ---------------------------------------------------------------------
 def test_forward_kinematics_matches_pinocchio(robot):
     """Every joint pose and the end-effector frame to 1e-12 (both robots, random q)."""
-    step = CompiledStep(robot, Planner(robot).clearance)
+    step = Planner(robot)._compiled
     jt = step.joints
     rng = np.random.default_rng(1)
     data = robot.model.createData()
@@ -97,7 +97,7 @@ def test_forward_kinematics_matches_pinocchio(robot):
 
 def test_support_table_matches_pinocchio_jacobians(robot):
     """Columns outside a joint's support are exactly zero in its pinocchio Jacobian."""
-    step = CompiledStep(robot, Planner(robot).clearance)
+    step = Planner(robot)._compiled
     q = random_q(robot, np.random.default_rng(2))
     data = robot.model.createData()
     pin.computeJointJacobians(robot.model, data, q)
@@ -207,7 +207,7 @@ def test_broad_phase_never_misses_a_pair(robot):
         targets = planner.default_targets(q)
         targets.obstacle_center = rng.normal(scale=0.8, size=3)
         targets.obstacle_radius = float(rng.uniform(0.05, 0.4))
-        dist, _, needs_exact = _forward(step, q, targets, threshold)[5:]
+        dist, _, needs_exact = _forward(step, q, targets, threshold)[3:6]
         ctx = _context(planner, q, theta, targets)
         reference = clearance.distances(ctx)
         assert np.all(dist <= np.maximum(reference, 0.0) + 1e-9)
@@ -220,14 +220,9 @@ def test_broad_phase_never_misses_a_pair(robot):
 
 
 def _forward(step: CompiledStep, q, targets: Targets, threshold: float):
-    jt, pt = step.joints, step.proxies
-    return kgeo.forward(
-        q, jt.parent, jt.kind, jt.idx_q, jt.axis, jt.R_parent_joint, jt.p_parent_joint,
-        step.ee_joint, step.R_joint_ee, step.p_joint_ee, pt.shape_joint, pt.shape_R, pt.shape_p,
-        pt.shape_kind, pt.shape_size, pt.pair_first, pt.pair_second, pt.proxy_a, pt.proxy_b,
-        pt.a_size, pt.b_box, pt.b_size, step.clearance.obstacle_id,
-        np.asarray(targets.obstacle_center, dtype=float), float(targets.obstacle_radius), threshold,
-    )  # fmt: skip
+    center = np.asarray(targets.obstacle_center, dtype=float)
+    radius = float(targets.obstacle_radius)
+    return kgeo.forward(q, center, radius, threshold, *step._forward_static)
 
 
 def _context(planner: Planner, q, theta, targets):

@@ -15,7 +15,6 @@ import math
 import numpy as np
 
 from . import kernel
-from .linalg import matmul, matvec
 
 # joint kinds (``JointTable.kind``)
 ROOT, REVOLUTE, PRISMATIC, CONTINUOUS = 0, 1, 2, 3
@@ -418,15 +417,15 @@ def clearance_distances(
 @kernel
 def forward(
     q,
+    obstacle_center,
+    obstacle_radius,
+    threshold,
     parent,
     kind,
     idx_q,
     axis,
     R_parent_joint,
     p_parent_joint,
-    frame_joint,
-    R_joint_frame,
-    p_joint_frame,
     shape_joint,
     shape_R,
     shape_p,
@@ -440,21 +439,16 @@ def forward(
     b_box,
     b_size,
     obstacle,
-    obstacle_center,
-    obstacle_radius,
-    threshold,
 ):
-    """Joint poses, joint coordinates, one frame's pose and the clearance distances.
+    """Joint poses and coordinates, and the clearance distances, in one call.
 
-    Returns ``(R_world_joint, p_world_joint, θ per joint, R_world_frame, p_world_frame,
-    distance, witness, needs_exact)`` (see :func:`clearance_distances`): one compiled
-    call for everything the step reads from the geometry.
+    Returns ``(R_world_joint, p_world_joint, θ per joint, distance, witness,
+    needs_exact, number needing exact)`` (see :func:`clearance_distances`). The
+    arguments after ``threshold`` are the robot's static tables (planner.compiled).
     """
     R_w, p_w, theta = forward_kinematics(
         q, parent, kind, idx_q, axis, R_parent_joint, p_parent_joint
     )
-    R_f = matmul(R_w[frame_joint], R_joint_frame)
-    p_f = p_w[frame_joint] + matvec(R_w[frame_joint], p_joint_frame)
     distance, witness, needs_exact = clearance_distances(
         R_w,
         p_w,
@@ -475,4 +469,4 @@ def forward(
         obstacle_radius,
         threshold,
     )
-    return R_w, p_w, theta, R_f, p_f, distance, witness, needs_exact
+    return R_w, p_w, theta, distance, witness, needs_exact, int(needs_exact.sum())

@@ -332,17 +332,12 @@ def _stack(J_a, r_a, w_a, J_b, r_b, w_b):
 def hybrid_step(
     A_G,
     J_world,
-    support,
-    ee_joint,
-    p_ee,
-    R_ee,
-    R_world_base,
+    R_w,
+    p_w,
+    theta_joint,
     h0,
-    theta,
     lower,
     upper,
-    v_max,
-    bounded,
     p_target,
     R_target_ee,
     R_target_base,
@@ -350,22 +345,35 @@ def hybrid_step(
     v_ref,
     distance,
     witness,
-    pair_joints,
     settings,
     flags,
     compensate,
     dt,
+    support,
+    ee_joint,
+    R_joint_ee,
+    p_joint_ee,
+    v_max,
+    bounded,
+    pair_joints,
+    shoulder_joint,
+    reach,
     rank_tol,
 ):
-    """One hybrid step. Returns ``(θ̇, ω_base, ω_cmd, ‖ω_base − ω_cmd‖, e_att, e_ee,
-    margins, activations, hard stage engaged, attitude exact)``; margins and activations
-    of the enabled kinds in the planner's report order (joint position, clearance,
-    joint speed).
+    """One hybrid step. Returns ``(θ̇, ω_base, ω_cmd, ‖ω_base − ω_cmd‖, e_att, e_pos,
+    e_rot, margins, activations, hard stage engaged, attitude exact, out of reach)``;
+    margins and activations of the enabled kinds in the planner's report order (joint
+    position, clearance, joint speed).
 
-    ``distance`` (m,) pair distances (exact where a row may be active, a lower bound
-    elsewhere), ``witness`` (m, 9) nearest points on body 1, body 2 and the unit normal
-    1 → 2 (zeros where not needed), ``pair_joints`` (m, 2) the bodies' joints.
+    ``R_w, p_w, theta_joint`` come from :func:`~.geometry.forward` (per pinocchio joint:
+    world, root, arm joints); ``distance`` (m,) pair distances (exact where a row may
+    be active, a lower bound elsewhere), ``witness`` (m, 9) nearest points on body 1,
+    body 2 and the unit normal 1 → 2. The arguments after ``dt`` are static tables.
     """
+    theta = theta_joint[2:]
+    R_world_base = R_w[1]
+    R_ee = matmul(R_w[ee_joint], R_joint_ee)
+    p_ee = p_w[ee_joint] + matvec(R_w[ee_joint], p_joint_ee)
     s = settings
     n = theta.shape[0]
     att = flags[F_ATT] != 0
@@ -548,15 +556,19 @@ def hybrid_step(
     if enabled[2]:
         margin[at : at + n] = speed_margin
         activation[at : at + n] = speed_h
+    reach_error = p_target - p_w[shoulder_joint]
+    out_of_reach = math.sqrt(np.sum(reach_error * reach_error)) > reach
     return (
         dtheta,
         omega,
         omega_cmd_world,
         residual,
         e_att,
-        e_ee,
+        e_ee[:3].copy(),
+        e_ee[3:].copy(),
         margin,
         activation,
         engaged,
         exact,
+        out_of_reach,
     )
