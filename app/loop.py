@@ -29,7 +29,7 @@ import pinocchio as pin
 
 from space_teleop.planner.errors import InvalidJointRange, InvalidTarget, SpaceTeleopError
 from space_teleop.planner.model import RobotModel
-from space_teleop.planner.planner import TARGET_SHAPES, check_target_field
+from space_teleop.planner.planner import check_target_field, validate_targets
 from space_teleop.planner.simulator import Simulator
 from space_teleop.planner.types import PlannerSettings, StepResult, Targets
 
@@ -188,8 +188,8 @@ _SETTING_TYPES = {f.name: f.type for f in dataclasses.fields(PlannerSettings)}
 
 
 def _check_targets(targets: Targets) -> Targets:
-    for name in (*TARGET_SHAPES, "obstacle_radius"):
-        check_target_field(name, getattr(targets, name))
+    """A validated copy of ``targets`` (:class:`InvalidTarget` naming a bad field)."""
+    validate_targets(targets)
     return targets.copy()
 
 

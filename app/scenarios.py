@@ -415,6 +415,7 @@ def _parse_segment(c: _Checker, seg: Any, where: str) -> Segment:
         if np.linalg.norm(e1) < 1e-6:
             raise c.fail(f"{where}.start_direction", "must not be parallel to axis")
         p["e1"] = e1 / np.linalg.norm(e1)
+        p["e2"] = np.cross(p["e1"], p["axis"])  # the circle bends toward −e2
         p["ramp"] = c.number(seg.get("ramp", 1.0), f"{where}.ramp", min_=0.0)
         if 2 * p["ramp"] > t1 - t0:
             raise c.fail(f"{where}.ramp", "ramp in + ramp out is longer than the segment")
@@ -540,8 +541,7 @@ class TargetProgram:
         # Phase φ(τ): speed ramps 0 → w over `ramp`, holds, ramps back to 0 at the end
         # (so the end effector comes to rest where the phase has got to).
         phi, dphi = _ramped_phase(tau, T, ramp, w)
-        e1, axis = pr["e1"], pr["axis"]
-        e2 = np.cross(e1, axis)  # the circle bends toward −e2 ... centre at p0 − r e2
+        e1, e2 = pr["e1"], pr["e2"]  # centre at p0 − r e2
         r = pr["radius"]
         offset = r * (math.sin(phi) * e1 + (math.cos(phi) - 1.0) * e2)
         vel = r * dphi * (math.cos(phi) * e1 - math.sin(phi) * e2)

@@ -46,6 +46,9 @@ class TraceRecorder:
         self.target = np.zeros((cap, 3))
         self.att_deg = np.zeros(cap)
         self.ee_mm = np.zeros(cap)
+        self.att_err = np.zeros((cap, 3))  # [rad] rotation vector, as the planner reported
+        self.ee_err = np.zeros((cap, 3))  # [m]
+        self._derived = 0  # rows whose ee pose and error norms are filled in
         self.momentum = np.zeros(cap)
         self.act = np.zeros((cap, m))
         self.lower = np.zeros((cap, n))
@@ -68,21 +71,16 @@ class TraceRecorder:
         k = self.count
         if k >= len(self.t):
             raise IndexError("trace capacity exceeded")
-        robot = self.robot
         self.t[k] = t
         self.q[k] = q
         self.dq[k] = dtheta
-        pin.forwardKinematics(robot.model, self._data, q)
-        T = pin.updateFramePlacement(robot.model, self._data, robot.ee_frame_id)
-        self.ee[k, :3] = T.translation
-        self.ee[k, 3:] = quat_wxyz_from_matrix(T.rotation)
         self.target[k] = targets.p_world_ee
         self.momentum[k] = momentum_residual
         self.lower[k] = lower
         self.upper[k] = upper
         if result is not None:
-            self.att_deg[k] = np.degrees(np.linalg.norm(result.attitude_error))
-            self.ee_mm[k] = 1e3 * np.linalg.norm(result.ee_position_error)
+            self.att_err[k] = result.attitude_error
+            self.ee_err[k] = result.ee_position_error
             c = result.constraints
             if c.names == self.constraint_names:
                 self.act[k] = c.activation
@@ -94,6 +92,20 @@ class TraceRecorder:
             self.hard_stage[k] = result.hard_stage_engaged
             self.out_of_reach[k] = result.ee_out_of_reach
         self.count += 1
+
+    def _derive(self) -> None:
+        """Fill in what ``append`` leaves for later: the end-effector pose (forward
+        kinematics of the recorded q) and the error norms, for rows not done yet."""
+        robot = self.robot
+        for k in range(self._derived, self.count):
+            pin.forwardKinematics(robot.model, self._data, self.q[k])
+            T = pin.updateFramePlacement(robot.model, self._data, robot.ee_frame_id)
+            self.ee[k, :3] = T.translation
+            self.ee[k, 3:] = quat_wxyz_from_matrix(T.rotation)
+        rows = slice(self._derived, self.count)
+        self.att_deg[rows] = np.degrees(np.linalg.norm(self.att_err[rows], axis=1))
+        self.ee_mm[rows] = 1e3 * np.linalg.norm(self.ee_err[rows], axis=1)
+        self._derived = self.count
 
     # ------------------------------------------------------------------ columns
 
@@ -110,6 +122,7 @@ class TraceRecorder:
 
     def matrix(self) -> np.ndarray:
         """All rows as one float array, in :meth:`columns` order."""
+        self._derive()
         k, robot = self.count, self.robot
         q = self.q[:k]
         theta = np.stack([robot.theta(qi) for qi in q]) if k else np.zeros((0, robot.n))
@@ -141,6 +154,7 @@ class TraceRecorder:
 
     def summary(self) -> dict[str, Any]:
         """The run's metrics (method §10); JSON-ready."""
+        self._derive()
         k, robot = self.count, self.robot
         theta = np.stack([robot.theta(qi) for qi in self.q[:k]])
         below = self.lower[:k] - theta
@@ -207,6 +221,7 @@ class TraceRecorder:
         matplotlib.use("Agg")
         import matplotlib.pyplot as plt
 
+        self._derive()
         k = self.count
         t = self.t[:k]
         kinds = self._kind_indices()

@@ -34,10 +34,14 @@ class JointTable(NamedTuple):
     parent: np.ndarray  # (nj,) int
     kind: np.ndarray  # (nj,) ROOT | REVOLUTE | PRISMATIC | CONTINUOUS
     idx_q: np.ndarray  # (nj,) int
+    idx_v: np.ndarray  # (nj,) int
     axis: np.ndarray  # (nj, 3) unit axis in the joint frame
     R_parent_joint: np.ndarray  # (nj, 3, 3) joint placement in its parent
     p_parent_joint: np.ndarray  # (nj, 3)
     support: np.ndarray  # (nj, nv) bool: velocity columns that move joint j's body
+    mass: np.ndarray  # (nj,) [kg] of each joint's body
+    com: np.ndarray  # (nj, 3) [m] its centre of mass in the joint frame
+    inertia: np.ndarray  # (nj, 3, 3) [kg m²] about the centre of mass, joint axes
 
 
 class ProxyTable(NamedTuple):
@@ -66,6 +70,7 @@ def joint_table(robot: RobotModel) -> JointTable:
     parent = np.array(model.parents, dtype=np.int64)
     kind = np.zeros(nj, dtype=np.int64)
     idx_q = np.array([max(j.idx_q, 0) for j in model.joints], dtype=np.int64)
+    idx_v = np.array([max(j.idx_v, 0) for j in model.joints], dtype=np.int64)
     axis = np.zeros((nj, 3))
     R_pj = np.empty((nj, 3, 3))
     p_pj = np.empty((nj, 3))
@@ -95,7 +100,10 @@ def joint_table(robot: RobotModel) -> JointTable:
             if a > 0:
                 jm = model.joints[a]
                 support[j, jm.idx_v : jm.idx_v + jm.nv] = True
-    return JointTable(parent, kind, idx_q, axis, R_pj, p_pj, support)
+    mass = np.array([inertia.mass for inertia in model.inertias])
+    com = np.array([inertia.lever for inertia in model.inertias])
+    inertia = np.array([inertia.inertia for inertia in model.inertias])
+    return JointTable(parent, kind, idx_q, idx_v, axis, R_pj, p_pj, support, mass, com, inertia)
 
 
 def _proxy(geometry: coal.CollisionGeometry) -> tuple[str, np.ndarray, np.ndarray]:

@@ -20,6 +20,7 @@ from .constraints.joint_position import JointPositionLimit
 from .constraints.joint_velocity import JointVelocityLimit
 from .errors import InvalidJointRange, InvalidTarget
 from .hard_stage import admissible, enforce, speed_box
+from .kernels.step import targets_valid
 from .kinematics import FreeFloatingKinematics, compute_kinematics, thin_svd
 from .model import RobotModel
 from .solvers import PRIORITISED, SOLVER_NAMES, Problem, get_solver
@@ -65,6 +66,7 @@ def _norm(x: np.ndarray) -> float:
     return math.sqrt(float(x @ x))
 
 
+ROTATION_TOL = 1e-6  # |RᵗR − I| accepted for a rotation target
 TARGET_SHAPES: dict[str, tuple[int, ...]] = {
     "p_world_ee": (3,),
     "R_world_ee": (3, 3),
@@ -101,7 +103,7 @@ def check_target_field(name: str, value: object) -> float | np.ndarray:
     if not np.all(np.isfinite(arr)):
         raise InvalidTarget(f"target '{name}' contains NaN or inf")
     if name.startswith("R_") and (
-        np.abs(arr.T @ arr - np.eye(3)).max() > 1e-6 or np.linalg.det(arr) < 0.0
+        np.abs(arr.T @ arr - np.eye(3)).max() > ROTATION_TOL or np.linalg.det(arr) < 0.0
     ):
         raise InvalidTarget(f"target '{name}' is not a rotation matrix")
     return arr
@@ -109,8 +111,33 @@ def check_target_field(name: str, value: object) -> float | np.ndarray:
 
 def validate_targets(targets: Targets) -> None:
     """Raise :class:`InvalidTarget` naming the first malformed field of ``targets``."""
+    if targets_look_valid(targets):
+        return
     for name in (*TARGET_SHAPES, "obstacle_radius"):
         check_target_field(name, getattr(targets, name))
+
+
+def targets_look_valid(targets: Targets) -> bool:
+    """Fast check (one compiled call) that every field is well formed; False means
+    "look closer" (:func:`check_target_field` gives the reason), never a false yes."""
+    arrays = (
+        targets.p_world_ee,
+        targets.R_world_ee,
+        targets.R_world_base,
+        targets.omega_ref_world,
+        targets.v_ref_world_ee,
+        targets.obstacle_center,
+    )
+    for arr, shape in zip(arrays, _FAST_SHAPES, strict=True):
+        if type(arr) is not np.ndarray or arr.dtype != np.float64 or arr.shape != shape:
+            return False
+    radius = targets.obstacle_radius
+    if type(radius) is not float:
+        return False
+    return targets_valid(*arrays, radius, ROTATION_TOL)
+
+
+_FAST_SHAPES = ((3,), (3, 3), (3, 3), (3,), (3,), (3,))
 
 
 class Planner:

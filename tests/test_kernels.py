@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pinocchio as pin
 import pytest
-from conftest import random_q
+from conftest import SmoothMotion, random_q
 from hypothesis import given, settings
 from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
@@ -315,3 +315,84 @@ def test_settings_changes_reach_the_compiled_path(space_robot):
     planner.settings.ee_max_speed = 0.01
     slow = planner.step(q, targets, 1e-3).dtheta
     assert np.linalg.norm(slow) < 0.5 * np.linalg.norm(fast)
+
+
+# --- simulator --------------------------------------------------------------------
+def _twists(rng: np.random.Generator) -> list[np.ndarray]:
+    """Random twists at every scale the series branches and closed forms meet."""
+    out = []
+    for scale in (3.0, 1.0, 0.1 * 1.01, 0.1 * 0.99, 1e-2, 1e-4, 1e-9, 0.0):
+        u = rng.normal(size=6)
+        u[3:] *= scale / max(np.linalg.norm(u[3:]), 1e-300)
+        out.append(u)
+    return out
+
+
+def _right_jacobian_series(u: np.ndarray) -> np.ndarray:
+    """``J_r(ξ) = Σ_k (−ad_ξ)^k / (k + 1)!``: an independent reference, no cancellation."""
+    import math
+
+    ad = np.zeros((6, 6))
+    ad[:3, :3] = ad[3:, 3:] = pin.skew(u[3:])
+    ad[:3, 3:] = pin.skew(u[:3])
+    out, term = np.zeros((6, 6)), np.eye(6)
+    for k in range(60):
+        out += term / math.factorial(k + 1)
+        term = term @ (-ad)
+    return out
+
+
+def test_se3_exp_and_right_jacobian():
+    """exp6 vs pinocchio to 1e-12; Jexp6 vs the ad-series to 1e-13 at every scale.
+
+    pinocchio's own Jexp6 loses accuracy between rotation angles ~1e-4 and 0.1 (3.8e-8
+    at 1e-3: cancellation in its closed form), so it is the reference only outside that
+    band; inside, the series is.
+    """
+    from space_teleop.planner.kernels import dynamics as kd
+
+    rng = np.random.default_rng(6)
+    for _ in range(20):
+        for u in _twists(rng):
+            R, p = kd.exp6(u)
+            M = pin.exp6(u)
+            np.testing.assert_allclose(R, M.rotation, atol=1e-12)
+            np.testing.assert_allclose(p, M.translation, atol=1e-12)
+            J = kd.jexp6(u)
+            np.testing.assert_allclose(J, _right_jacobian_series(u), atol=1e-13)
+            angle = np.linalg.norm(u[3:])
+            if angle >= 0.1 or angle <= 1e-5:
+                np.testing.assert_allclose(J, pin.Jexp6(u), atol=1e-12)
+
+
+def test_centroidal_map_and_integrate_match_pinocchio(robot):
+    """A_G to 1e-12 relative; q ⊕ u to 1e-12 (quaternion sign kept nearest the input)."""
+    from space_teleop.planner.kernels import dynamics as kd
+
+    sim = Simulator(robot)
+    tables = sim._tables
+    rng = np.random.default_rng(7)
+    data = robot.model.createData()
+    for _ in range(10):
+        q = random_q(robot, rng)
+        A = kd.centroidal_map(q, *(tables[:4] + tables[4:]))
+        A_ref = pin.computeCentroidalMap(robot.model, data, q)
+        np.testing.assert_allclose(A, A_ref, rtol=0, atol=1e-12 * np.abs(A_ref).max())
+        u = rng.normal(scale=0.5, size=robot.nv)
+        jt = Planner(robot)._compiled.joints
+        q_next = kd.integrate(q, u, jt.kind, jt.idx_q, jt.idx_v)
+        np.testing.assert_allclose(q_next, pin.integrate(robot.model, q, u), atol=1e-12)
+
+
+def test_compiled_simulator_equals_python_simulator(robot):
+    """2 000 steps at 1 kHz of a random held joint velocity (ZOH): both paths stay within
+    1e-12 of each other in q (the same RKMK4 arithmetic, reordered)."""
+    fast, slow = Simulator(robot), Simulator(robot, compiled=False)
+    rng = np.random.default_rng(8)
+    motion = SmoothMotion(robot, rng)
+    q_fast = q_slow = random_q(robot, rng)
+    for k in range(2000):
+        dtheta = motion(k * 1e-3)
+        q_fast = fast.step(q_fast, dtheta, 1e-3)
+        q_slow = slow.step(q_slow, dtheta, 1e-3)
+    np.testing.assert_allclose(q_fast, q_slow, atol=1e-12)

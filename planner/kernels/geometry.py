@@ -72,6 +72,20 @@ def forward_kinematics(
     R_w = np.empty((nj, 3, 3))
     p_w = np.zeros((nj, 3))
     theta = np.zeros(nj)
+    forward_kinematics_into(
+        q, parent, kind, idx_q, axis, R_parent_joint, p_parent_joint, R_w, p_w, theta
+    )
+    return R_w, p_w, theta
+
+
+@kernel
+def forward_kinematics_into(
+    q, parent, kind, idx_q, axis, R_parent_joint, p_parent_joint, R_w, p_w, theta
+) -> None:
+    """:func:`forward_kinematics` into preallocated ``R_w (nj, 3, 3)``, ``p_w``, ``θ``."""
+    nj = parent.shape[0]
+    p_w[0] = 0.0
+    theta[:] = 0.0
     R_loc = np.empty((3, 3))
     p_loc = np.empty(3)
     Rj = np.empty((3, 3))
@@ -118,7 +132,6 @@ def forward_kinematics(
                 for c in range(3):
                     acc += Rj[a, c] * R_loc[c, b]
                 R_w[j, a, b] = acc
-    return R_w, p_w, theta
 
 
 @kernel

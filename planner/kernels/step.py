@@ -572,3 +572,38 @@ def hybrid_step(
         exact,
         out_of_reach,
     )
+
+
+@kernel
+def _rotation_ok(R: np.ndarray, tol: float) -> bool:
+    for i in range(3):
+        for j in range(3):
+            g = R[0, i] * R[0, j] + R[1, i] * R[1, j] + R[2, i] * R[2, j]
+            if not abs(g - (1.0 if i == j else 0.0)) <= tol:
+                return False
+    det = (
+        R[0, 0] * (R[1, 1] * R[2, 2] - R[1, 2] * R[2, 1])
+        - R[0, 1] * (R[1, 0] * R[2, 2] - R[1, 2] * R[2, 0])
+        + R[0, 2] * (R[1, 0] * R[2, 1] - R[1, 1] * R[2, 0])
+    )
+    return det >= 0.0
+
+
+@kernel
+def _finite(x: np.ndarray) -> bool:
+    for v in x.flat:  # noqa: SIM110 (numba compiles no generator expressions)
+        if not math.isfinite(v):
+            return False
+    return True
+
+
+@kernel
+def targets_valid(p, R_ee, R_base, omega, v, center, radius, tol) -> bool:
+    """All finite, both matrices rotations (``|RᵗR − I| ≤ tol``, det ≥ 0), radius ≥ 0."""
+    if not (_finite(p) and _finite(omega) and _finite(v) and _finite(center)):
+        return False
+    if not (_finite(R_ee) and _finite(R_base)):
+        return False
+    if not (_rotation_ok(R_ee, tol) and _rotation_ok(R_base, tol)):
+        return False
+    return math.isfinite(radius) and radius >= 0.0
