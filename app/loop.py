@@ -256,6 +256,7 @@ class ControlLoop:
 
         self._lock = threading.Lock()
         self._cmd = _Commands()
+        self._pending = False  # a command is queued (read without the lock: a tick late at worst)
         self._thread: threading.Thread | None = None
         self._stop = threading.Event()
 
@@ -304,10 +305,10 @@ class ControlLoop:
         """Replace the targets from the next tick on (cancels a preset motion)."""
         checked = _check_targets(targets)
         with self._lock:
-            self._cmd.targets = checked
+            self._queued().targets = checked
             if not keep_motion:
-                self._cmd.motion = None
-                self._cmd.cancel_motion = True
+                self._queued().motion = None
+                self._queued().cancel_motion = True
 
     def update_targets(self, **fields: Any) -> None:
         """Change some target fields (e.g. ``p_world_ee=...``) at the next tick.
@@ -322,10 +323,10 @@ class ControlLoop:
             checked[name] = check_target_field(name, value)
         keep_motion = set(checked) <= {"obstacle_center", "obstacle_radius"}
         with self._lock:
-            self._cmd.target_fields.update(checked)
+            self._queued().target_fields.update(checked)
             if not keep_motion:
-                self._cmd.motion = None
-                self._cmd.cancel_motion = True
+                self._queued().motion = None
+                self._queued().cancel_motion = True
 
     def start_preset(self, name: str, p_world_shoulder: np.ndarray) -> None:
         """Start the preset motion ``name`` (see :mod:`.presets`); unknown names raise."""
@@ -336,8 +337,8 @@ class ControlLoop:
     def set_motion(self, motion: Motion | None) -> None:
         """Start a preset target motion (or stop it with ``None``: targets hold)."""
         with self._lock:
-            self._cmd.motion = motion
-            self._cmd.cancel_motion = motion is None
+            self._queued().motion = motion
+            self._queued().cancel_motion = motion is None
 
     def update_settings(self, **changes: Any) -> None:
         """Change planner settings fields at the next tick.
@@ -348,7 +349,7 @@ class ControlLoop:
         """
         checked = {name: check_setting(name, value) for name, value in changes.items()}
         with self._lock:
-            self._cmd.settings.update(checked)
+            self._queued().settings.update(checked)
 
     def set_joint_range(self, i: int, lower: float, upper: float) -> None:
         """Narrow or widen joint ``i``'s bounds (within the URDF's) from the next tick.
@@ -379,30 +380,30 @@ class ControlLoop:
             )
         lower, upper = max(lower, lo_urdf), min(upper, hi_urdf)
         with self._lock:
-            self._cmd.bounds[i] = (lower, upper)
+            self._queued().bounds[i] = (lower, upper)
 
     def set_solver(self, name: str) -> None:
         """Switch the main solver at the next tick (unknown names raise UnknownSolver)."""
         self._check_solver(name)
         with self._lock:
-            self._cmd.solver = name
+            self._queued().solver = name
 
     def set_ghost_solver(self, name: str | None) -> None:
         """Run a comparison robot with solver ``name`` from the current state (None: off)."""
         if name is not None:
             self._check_solver(name)
         with self._lock:
-            self._cmd.ghost_solver = name
-            self._cmd.ghost_off = name is None
+            self._queued().ghost_solver = name
+            self._queued().ghost_off = name is None
 
     def pause(self) -> None:
         with self._lock:
-            self._cmd.paused = True
+            self._queued().paused = True
 
     def resume(self) -> None:
         with self._lock:
-            self._cmd.paused = False
-            self._cmd.single_steps = 0
+            self._queued().paused = False
+            self._queued().single_steps = 0
 
     def single_step(self, count: int = 1) -> None:
         """While paused, execute ``count`` more steps (pauses if running)."""
@@ -410,17 +411,17 @@ class ControlLoop:
         if not 0 <= count <= 100_000:
             raise AppError(f"single_step count must be in 0..100000, got {count}")
         with self._lock:
-            self._cmd.paused = True
-            self._cmd.single_steps += count
+            self._queued().paused = True
+            self._queued().single_steps += count
 
     def reset(self) -> None:
         """Back to the initial state and targets (bounds, settings and solver are kept)."""
         with self._lock:
-            self._cmd.reset = True
-            self._cmd.motion = None
-            self._cmd.cancel_motion = True
-            self._cmd.targets = None
-            self._cmd.target_fields.clear()
+            self._queued().reset = True
+            self._queued().motion = None
+            self._queued().cancel_motion = True
+            self._queued().targets = None
+            self._queued().target_fields.clear()
 
     def _check_solver(self, name: str) -> None:
         names = solver_names()
@@ -490,10 +491,18 @@ class ControlLoop:
 
     # ------------------------------------------------------------------ stepping
 
+    def _queued(self) -> _Commands:
+        """The commands for the next tick, marked pending (call with the lock held)."""
+        self._pending = True
+        return self._cmd
+
     def _apply_commands(self) -> int:
         """Apply pending commands; returns the number of single steps requested."""
+        if not self._pending:
+            return 0
         with self._lock:
             cmd, self._cmd = self._cmd, _Commands()
+            self._pending = False
         if cmd.reset:
             self._guard(self._do_reset)
         if cmd.solver is not None and self._guard(self.planner.set_solver, cmd.solver):
@@ -629,7 +638,7 @@ class ControlLoop:
         try:
             result = planner.step(q, self.targets, dt)
             dtheta = np.asarray(result.dtheta, dtype=float)
-            if dtheta.shape != (self.robot.n,) or not np.all(np.isfinite(dtheta)):
+            if dtheta.shape != (self.robot.n,) or not np.isfinite(dtheta).all():
                 raise LoopError(f"planner returned an invalid θ̇ (shape {dtheta.shape})")
         except Exception as exc:  # the loop must survive any planner failure
             error = f"{type(exc).__name__}: {exc}"
@@ -641,7 +650,7 @@ class ControlLoop:
             result, dtheta = last, np.zeros(self.robot.n)
         try:
             q_next = sim.step(q, dtheta, dt)
-            if not np.all(np.isfinite(q_next)):
+            if not np.isfinite(q_next).all():
                 raise LoopError("the simulator produced a non-finite state")
         except Exception as exc:  # never publish or keep a broken state
             error = f"{type(exc).__name__}: {exc}"

@@ -557,12 +557,16 @@ class TargetProgram:
             if t < seg.t1:
                 p, R, v, w = self._evaluate(seg, t - seg.t0, p0, R0)
                 break
-        out = start.copy()
-        out.p_world_ee = start.p_world_ee + p
-        out.v_ref_world_ee = np.asarray(v, dtype=float)
-        out.R_world_base = R
-        out.omega_ref_world = np.asarray(w, dtype=float)
-        return out
+        # Fields the program does not drive are shared with ``start`` (the loop copies).
+        return Targets(
+            p_world_ee=start.p_world_ee + p,
+            R_world_ee=start.R_world_ee,
+            R_world_base=R,
+            omega_ref_world=np.asarray(w, dtype=float),
+            v_ref_world_ee=np.asarray(v, dtype=float),
+            obstacle_center=start.obstacle_center,
+            obstacle_radius=start.obstacle_radius,
+        )
 
 
 def _envelope(tau: float, T: float, ramp: float) -> tuple[float, float]:

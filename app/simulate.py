@@ -23,6 +23,7 @@ from typing import Any
 
 import numpy as np
 
+from space_teleop.planner.compiled import COMPILED_SOLVERS
 from space_teleop.planner.model import RobotModel, default_robot, from_urdf
 from space_teleop.planner.planner import SOLVER_NAMES, Planner
 from space_teleop.planner.types import PlannerSettings, Targets
@@ -32,6 +33,8 @@ from .loop import ControlLoop
 from .scenarios import BUILTIN, Scenario, load_scenario
 from .trace import TraceRecorder
 from .warmup import prepare_kernels
+
+ENGINES = ("auto", "loop", "batch")
 
 # A directory holding one of these is an earlier output and may be replaced.
 MARKERS = ("summary.json", "comparison.json", "demo.json")
@@ -117,14 +120,26 @@ def run_scenario(
     record_fps: float | None = None,
     progress: Progress | None = None,
     on_step: Callable[[int], None] | None = None,
+    engine: str = "auto",
 ) -> RunResult:
-    """Run ``scenario`` with ``solver`` through a ControlLoop; returns trace and summary."""
+    """Run ``scenario`` with ``solver``; returns trace and summary.
+
+    ``engine``: ``"loop"`` steps a :class:`~.loop.ControlLoop` (the server's code, one
+    Python tick per step); ``"batch"`` runs the same steps in compiled batches
+    (:mod:`.batch`, compiled solvers only); ``"auto"`` picks batch when it can.
+    """
     if solver not in SOLVER_NAMES:
         raise AppError(f"unknown algorithm '{solver}' (known: {', '.join(SOLVER_NAMES)})")
     if every < 1:
         raise AppError(f"--every must be ≥ 1, got {every}")
     scenario.check_robot(robot)
     prepare_kernels()
+    if engine not in ENGINES:
+        raise AppError(f"unknown engine '{engine}' (known: {', '.join(ENGINES)})")
+    if engine == "batch" or (engine == "auto" and solver in COMPILED_SOLVERS):
+        return _run_batch(
+            robot, scenario, solver, rate, duration, every, record_fps, progress, on_step
+        )
     settings: PlannerSettings = scenario.planner_settings(solver)
     theta0 = scenario.initial_theta(robot)
     q0 = robot.configuration(theta0)
@@ -196,8 +211,51 @@ def run_scenario(
         if recorder is not None:
             recorder.close()
         raise
+    return _result(trace, planner.step_times, wall, recorder, scenario, solver, rate, duration,
+                   steps, every, "loop")  # fmt: skip
+
+
+def _run_batch(
+    robot: RobotModel,
+    scenario: Scenario,
+    solver: str,
+    rate: float,
+    duration: float | None,
+    every: int,
+    record_fps: float | None,
+    progress: Progress | None,
+    on_step: Callable[[int], None] | None,
+) -> RunResult:
+    from .batch import run_scenario_batch
+
+    duration = scenario.duration if duration is None else float(duration)
+    steps = int(round(duration * rate))
+    names = constraint_names(Planner(robot, scenario.planner_settings(solver)))
+    trace, step_times, wall, recorder = run_scenario_batch(
+        robot, scenario, solver, rate=rate, duration=duration, every=every,
+        record_fps=record_fps, progress=progress, on_step=on_step, trace_names=names,
+    )  # fmt: skip
+    if progress is not None:
+        progress.update(steps)
+    return _result(trace, step_times, wall, recorder, scenario, solver, rate, duration, steps,
+                   every, "batch")  # fmt: skip
+
+
+def _result(
+    trace: TraceRecorder,
+    step_times: list[float],
+    wall: float,
+    recorder: Any,
+    scenario: Scenario,
+    solver: str,
+    rate: float,
+    duration: float,
+    steps: int,
+    every: int,
+    engine: str,
+) -> RunResult:
     summary = trace.summary()
-    st = np.array(planner.step_times) * 1e6
+    st = np.array(step_times) * 1e6
     summary.update(
         {
             "scenario": scenario.name,
@@ -209,7 +267,9 @@ def run_scenario(
             "planner_step_us": {
                 "median": float(np.median(st)) if len(st) else 0.0,
                 "p99": float(np.percentile(st, 99)) if len(st) else 0.0,
+                "timed_steps": int(len(st)),  # batch: every 50th step and coal steps
             },
+            "engine": engine,
             "wall_time_s": wall,
             "realtime_factor": duration / wall if wall > 0 else float("inf"),
             "settings_overrides": scenario.settings,

@@ -93,6 +93,44 @@ class TraceRecorder:
             self.out_of_reach[k] = result.ee_out_of_reach
         self.count += 1
 
+    def extend(
+        self,
+        *,
+        t: np.ndarray,
+        q: np.ndarray,
+        dq: np.ndarray,
+        att_err: np.ndarray,
+        ee_err: np.ndarray,
+        act_columns: np.ndarray,
+        act: np.ndarray,
+        target: np.ndarray,
+        momentum: np.ndarray,
+        lower: np.ndarray,
+        upper: np.ndarray,
+        hard_stage: np.ndarray,
+        out_of_reach: np.ndarray,
+    ) -> None:
+        """Many rows at once (the batch runner): the columns of :meth:`append`, as arrays;
+        ``act`` holds the constraints ``act_columns`` of :attr:`constraint_names`."""
+        k, m = self.count, len(t)
+        if k + m > len(self.t):
+            raise IndexError("trace capacity exceeded")
+        rows = slice(k, k + m)
+        self.t[rows] = t
+        self.q[rows] = q
+        self.dq[rows] = dq
+        self.att_err[rows] = att_err
+        self.ee_err[rows] = ee_err
+        self.act[rows] = 0.0
+        self.act[k : k + m, act_columns] = act
+        self.target[rows] = target
+        self.momentum[rows] = momentum
+        self.lower[rows] = lower
+        self.upper[rows] = upper
+        self.hard_stage[rows] = hard_stage
+        self.out_of_reach[rows] = out_of_reach
+        self.count += m
+
     def _derive(self) -> None:
         """Fill in what ``append`` leaves for later: the end-effector pose (forward
         kinematics of the recorded q) and the error norms, for rows not done yet."""

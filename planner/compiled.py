@@ -24,6 +24,7 @@ from .types import PlannerSettings, Targets
 
 if TYPE_CHECKING:
     from .planner import Planner
+    from .simulator import Simulator
 
 BROAD_PHASE_SLACK = 1e-9  # [m] a pair this close to its buffer's edge gets the exact distance
 
@@ -219,6 +220,7 @@ class StepOutputs(NamedTuple):
 
 
 SHOULDER_JOINT = 2  # the arm's first joint: reach is measured from it
+COMPILED_SOLVERS = ("hybrid", "hybrid-uncompensated")  # solvers with a compiled path
 
 
 class CompiledStep:
@@ -240,29 +242,29 @@ class CompiledStep:
         self.bounded = np.array(bounded, dtype=np.int64)
         self.v_max = np.array(robot.velocity_limit, dtype=float)  # writable copy
         # The kernels' trailing (static) arguments, in their order.
-        self._forward_static = (
+        self.forward_static = (
             *(jt.parent, jt.kind, jt.idx_q, jt.axis, jt.R_parent_joint, jt.p_parent_joint),
             *(pt.shape_joint, pt.shape_R, pt.shape_p, pt.shape_kind, pt.shape_size),
             *(pt.pair_first, pt.pair_second, pt.proxy_a, pt.proxy_b, pt.a_size, pt.b_box),
             *(pt.b_size, clearance.obstacle_id),
         )
-        self._step_static = (
+        self.step_static = (
             *(jt.support, self.ee_joint, self.R_joint_ee, self.p_joint_ee, self.v_max),
             *(self.bounded, pt.pair_joints, SHOULDER_JOINT, float(reach), RANK_TOL),
         )
         self._packed_for: tuple[PlannerSettings, int] | None = None
-        self._values = np.zeros(len(SETTING_FIELDS))
-        self._flags = np.zeros(len(FLAG_FIELDS), dtype=np.int64)
-        self._threshold = 0.0
+        self.values = np.zeros(len(SETTING_FIELDS))
+        self.flags = np.zeros(len(FLAG_FIELDS), dtype=np.int64)
+        self.threshold = 0.0
 
-    def _pack(self, s: PlannerSettings) -> None:
+    def pack(self, s: PlannerSettings) -> None:
         """Settings as the kernels read them, re-packed only when ``s`` changed."""
         packed = self._packed_for
         if packed is not None and packed[0] is s and packed[1] == s.revision:
             return
-        self._values = np.array([float(getattr(s, f)) for f in SETTING_FIELDS])
-        self._flags = np.array([int(bool(getattr(s, f))) for f in FLAG_FIELDS], dtype=np.int64)
-        self._threshold = s.clearance_min + s.clearance_buffer + BROAD_PHASE_SLACK
+        self.values = np.array([float(getattr(s, f)) for f in SETTING_FIELDS])
+        self.flags = np.array([int(bool(getattr(s, f))) for f in FLAG_FIELDS], dtype=np.int64)
+        self.threshold = s.clearance_min + s.clearance_buffer + BROAD_PHASE_SLACK
         self._packed_for = (s, s.revision)
 
     def exact_distances(
@@ -289,7 +291,7 @@ class CompiledStep:
     ) -> StepOutputs:
         """Read → kinematics → distances → solve: one planner step (no integration)."""
         s = planner.settings
-        self._pack(s)
+        self.pack(s)
         model, data = self.robot.model, self.robot.data
         q = np.ascontiguousarray(q, dtype=float)
         A_G = pin.computeCentroidalMap(model, data, q)
@@ -298,8 +300,8 @@ class CompiledStep:
             q,
             np.asarray(targets.obstacle_center, dtype=float),
             float(targets.obstacle_radius),
-            self._threshold,
-            *self._forward_static,
+            self.threshold,
+            *self.forward_static,
         )
         if n_exact and s.clearance_enabled:
             self.exact_distances(targets, distance, witness, needs_exact)
@@ -319,13 +321,22 @@ class CompiledStep:
             np.asarray(targets.v_ref_world_ee, dtype=float),
             distance,
             witness,
-            self._values,
-            self._flags,
+            self.values,
+            self.flags,
             compensate,
             float(dt),
-            *self._step_static,
+            *self.step_static,
         )
         return StepOutputs._make(out)
+
+
+def momentum_residual(sim: Simulator, q: np.ndarray, dtheta: np.ndarray) -> float:
+    """‖A_G(q) v − h0‖ [SI] for the base twist the momentum balance gives θ̇ (kernels)."""
+    from .kernels.batch import momentum_residual as residual
+    from .kernels.dynamics import centroidal_map
+
+    A = centroidal_map(np.ascontiguousarray(q, dtype=float), *sim.tables)
+    return residual(A, np.ascontiguousarray(dtheta, dtype=float), sim.h0)
 
 
 def warm_up() -> float:
@@ -339,7 +350,8 @@ def warm_up() -> float:
     import time
 
     from .model import default_robot
-    from .planner import Planner
+    from .planner import Planner, validate_targets
+    from .simulator import Simulator
 
     t0 = time.perf_counter()
     robot = default_robot()
@@ -347,5 +359,8 @@ def warm_up() -> float:
     q = robot.q_home()
     targets = planner.default_targets(q)
     targets.obstacle_center = targets.p_world_ee.copy()
-    planner.step(q, targets, 1e-3)
+    validate_targets(targets)
+    result = planner.step(q, targets, 1e-3)
+    sim = Simulator(robot)
+    sim.velocity(sim.step(q, result.dtheta, 1e-3), result.dtheta)
     return time.perf_counter() - t0

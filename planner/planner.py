@@ -13,7 +13,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from .compiled import CompiledStep
+from .compiled import COMPILED_SOLVERS, CompiledStep
 from .constraints.clearance import Clearance
 from .constraints.constraint import Constraint, ConstraintContext, ConstraintRows
 from .constraints.joint_position import JointPositionLimit
@@ -31,7 +31,7 @@ from .types import ConstraintReport, PlannerSettings, StepResult, Targets
 
 __all__ = ["SOLVER_NAMES", "Planner", "TeachingInfo"]
 
-COMPILED = ("hybrid", "hybrid-uncompensated")  # solvers with a compiled path
+COMPILED = COMPILED_SOLVERS
 
 EQUATIONS = {
     "hybrid": "θ̇ = J_b^# ω̃ + P · argmin(‖J_g θ̇ − (ẋ* − J_g θ̇₁)‖² + Σ hᵢ w‖J_cᵢ θ̇ − ẋ'_cᵢ‖²"

@@ -14,6 +14,7 @@ from collections.abc import Callable
 import numpy as np
 import pinocchio as pin
 
+from .kernels.dynamics import base_twist as kernel_base_twist
 from .kernels.dynamics import rkmk4_step
 from .kinematics import solve_square
 from .model import RobotModel
@@ -35,18 +36,23 @@ class Simulator:
         self.robot = robot
         self.h0 = np.zeros(6) if h0 is None else np.asarray(h0, dtype=float).copy()
         self._data = robot.model.createData()  # own data: the planner uses robot.data
-        self._tables: tuple | None = None
+        self.tables: tuple | None = None
         if compiled:
             from .compiled import joint_table
 
             jt = joint_table(robot)
-            self._tables = (
+            self.tables = (
                 *(jt.parent, jt.kind, jt.idx_q, jt.idx_v, jt.axis, jt.R_parent_joint),
                 *(jt.p_parent_joint, jt.support, jt.mass, jt.com, jt.inertia),
             )
 
     def base_twist(self, q: np.ndarray, dtheta: np.ndarray) -> np.ndarray:
         """(6,) base twist (base frame) that keeps momentum at ``h0`` for joint speeds θ̇."""
+        if self.tables is not None:
+            held = np.ascontiguousarray(dtheta, dtype=float)
+            return kernel_base_twist(
+                np.ascontiguousarray(q, dtype=float), held, self.h0, *self.tables
+            )
         A_G = pin.computeCentroidalMap(self.robot.model, self._data, q)
         return solve_square(A_G[:, :6], self.h0 - A_G[:, 6:] @ dtheta)
 
@@ -73,10 +79,10 @@ class Simulator:
     def step(self, q: np.ndarray, dtheta: JointVelocity, dt: float, t: float = 0.0) -> np.ndarray:
         """Configuration after ``dt`` [s] from ``q`` at time ``t`` under joint velocity θ̇."""
         field = dtheta if callable(dtheta) else None
-        if field is None and self._tables is not None:
+        if field is None and self.tables is not None:
             held = np.ascontiguousarray(dtheta, dtype=float)
             q_in = np.ascontiguousarray(q, dtype=float)
-            return rkmk4_step(q_in, held, float(dt), self.h0, *self._tables)
+            return rkmk4_step(q_in, held, float(dt), self.h0, *self.tables)
         model = self.robot.model
 
         def rate(c: float, u: np.ndarray | None) -> np.ndarray:

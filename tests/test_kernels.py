@@ -222,7 +222,7 @@ def test_broad_phase_never_misses_a_pair(robot):
 def _forward(step: CompiledStep, q, targets: Targets, threshold: float):
     center = np.asarray(targets.obstacle_center, dtype=float)
     radius = float(targets.obstacle_radius)
-    return kgeo.forward(q, center, radius, threshold, *step._forward_static)
+    return kgeo.forward(q, center, radius, threshold, *step.forward_static)
 
 
 def _context(planner: Planner, q, theta, targets):
@@ -370,7 +370,7 @@ def test_centroidal_map_and_integrate_match_pinocchio(robot):
     from space_teleop.planner.kernels import dynamics as kd
 
     sim = Simulator(robot)
-    tables = sim._tables
+    tables = sim.tables
     rng = np.random.default_rng(7)
     data = robot.model.createData()
     for _ in range(10):

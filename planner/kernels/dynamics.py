@@ -397,3 +397,20 @@ def rkmk4_step(
     out = np.empty_like(q)
     integrate_into(q, step, kind, idx_q, idx_v, out, M)
     return out
+
+
+@kernel
+def base_twist(
+    q, dtheta, h0, parent, kind, idx_q, idx_v, axis, R_pj, p_pj, support, mass, com, inertia
+):
+    """(6,) base twist (base frame) keeping the momentum at ``h0``: ``A_b⁻¹ (h0 − A_θ θ̇)``."""
+    nv = support.shape[1]
+    A = centroidal_map(q, parent, kind, idx_q, idx_v, axis, R_pj, p_pj, support, mass, com, inertia)
+    rhs = np.empty((6, 1))
+    for a in range(6):
+        acc = h0[a]
+        for k in range(nv - 6):
+            acc -= A[a, 6 + k] * dtheta[k]
+        rhs[a, 0] = acc
+    x, _ = lu_solve(np.ascontiguousarray(A[:, :6]), rhs)
+    return x[:, 0].copy()

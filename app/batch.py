@@ -1,0 +1,244 @@
+"""Headless scenario runs in compiled batches: the ControlLoop's steps, without Python per step.
+
+For the compiled solvers (``hybrid``, ``hybrid-uncompensated``) ``simulate`` runs the
+scenario here. The step law is the same code as the loop's (the compiled planner
+step, then the RKMK4 simulator step, then the momentum residual), only many steps go
+into one compiled call (:func:`~space_teleop.planner.kernels.batch.run_steps`). The
+ordering matches :class:`~.loop.ControlLoop` tick for tick: a joint-range change
+scheduled at step ``k`` applies before step ``k``; the targets of step ``k`` are the
+scenario program at ``t = k·dt``. Steps run through the Python path (timed for the
+summary) are: every ``SAMPLE_EVERY``-th step, and any step where a non-sphere pair is
+inside its clearance buffer (coal computes that distance). ``tests/test_batch.py``
+checks that the trace equals the ControlLoop's.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from typing import Any
+
+import numpy as np
+
+from space_teleop.planner.compiled import COMPILED_SOLVERS, momentum_residual
+from space_teleop.planner.kernels.batch import run_steps
+from space_teleop.planner.model import RobotModel
+from space_teleop.planner.planner import Planner, validate_targets
+from space_teleop.planner.simulator import Simulator
+from space_teleop.planner.types import Targets
+
+from .errors import AppError
+from .scenarios import Scenario
+from .trace import TraceRecorder
+
+SAMPLE_EVERY = 50  # every this many steps one goes through Planner.step, timed
+CHUNK = 2000  # steps per compiled call at most (bounds the per-chunk buffers)
+
+
+class TargetTable:
+    """The scenario program evaluated at every step, as arrays the kernel reads."""
+
+    def __init__(
+        self, program: Callable[[float, Targets], Targets], base: Targets, steps: int, dt: float
+    ) -> None:
+        self.base = base
+        self.p = np.empty((steps, 3))
+        self.R_base = np.empty((steps, 3, 3))
+        self.omega = np.empty((steps, 3))
+        self.v = np.empty((steps, 3))
+        for k in range(steps):
+            targets = program(k * dt, base)
+            validate_targets(targets)
+            if not (
+                np.array_equal(targets.R_world_ee, base.R_world_ee)
+                and np.array_equal(targets.obstacle_center, base.obstacle_center)
+                and targets.obstacle_radius == base.obstacle_radius
+            ):
+                raise AppError("batch runs need a program that leaves R_world_ee and the obstacle")
+            self.p[k] = targets.p_world_ee
+            self.R_base[k] = targets.R_world_base
+            self.omega[k] = targets.omega_ref_world
+            self.v[k] = targets.v_ref_world_ee
+
+    def at(self, k: int) -> Targets:
+        """Step ``k``'s targets as a :class:`Targets` (fresh arrays)."""
+        b = self.base
+        return Targets(
+            p_world_ee=self.p[k].copy(),
+            R_world_ee=b.R_world_ee.copy(),
+            R_world_base=self.R_base[k].copy(),
+            omega_ref_world=self.omega[k].copy(),
+            v_ref_world_ee=self.v[k].copy(),
+            obstacle_center=b.obstacle_center.copy(),
+            obstacle_radius=float(b.obstacle_radius),
+        )
+
+
+def run_scenario_batch(
+    robot: RobotModel,
+    scenario: Scenario,
+    solver: str,
+    *,
+    rate: float,
+    duration: float,
+    every: int,
+    record_fps: float | None,
+    progress: Any,
+    on_step: Callable[[int], None] | None,
+    trace_names: tuple[str, ...],
+) -> tuple[TraceRecorder, list[float], float, Any]:
+    """``(trace, planner step times [s], wall time [s], recorder)`` of one scenario run."""
+    if solver not in COMPILED_SOLVERS:
+        raise AppError(f"batch runs need a compiled solver, not '{solver}'")
+    dt = 1.0 / rate
+    steps = int(round(duration * rate))
+    settings = scenario.planner_settings(solver)
+    planner = Planner(robot, settings)
+    sim = Simulator(robot)
+    q = robot.configuration(scenario.initial_theta(robot))
+    base = planner.default_targets(q)
+    if scenario.obstacle is not None:
+        center, radius = scenario.obstacle
+        base.obstacle_center, base.obstacle_radius = np.array(center, dtype=float), float(radius)
+    validate_targets(base)
+    schedule = sorted(
+        (int(round(ch.t * rate)), robot.joint_names.index(ch.joint), ch.range_rad)
+        for ch in scenario.joint_ranges
+        if ch.t < duration
+    )
+    trace = TraceRecorder(robot, trace_names, steps // every + 1)
+    recorder = None
+    if record_fps:
+        from .recording import SceneRecorder
+
+        recorder = SceneRecorder(robot, base, fps=record_fps)
+    wall0 = time.perf_counter()
+    table = TargetTable(scenario.motion(robot), base, steps, dt)
+    step = planner._compiled
+    names, _ = planner._labels_for(
+        [
+            c
+            for c, on in (
+                (planner.joint_position, settings.joint_limits_enabled),
+                (planner.clearance, settings.clearance_enabled),
+                (planner.joint_velocity, settings.velocity_limits_enabled),
+            )
+            if on
+        ]
+    )
+    act_columns = np.array([trace_names.index(n) for n in names], dtype=np.int64)
+    size = min(CHUNK, max(steps, 1))
+    buf_q = np.empty((size, robot.nq))
+    buf_dq = np.empty((size, robot.n))
+    buf_att = np.empty((size, 3))
+    buf_ee = np.empty((size, 3))
+    buf_act = np.empty((size, len(names)))
+    buf_flags = np.zeros((size, 3), dtype=np.bool_)
+    buf_mom = np.empty(size)
+    step_times: list[float] = []
+    joints = sim.tables
+    next_change = 0
+    k = 0
+    try:
+        while k < steps:
+            while next_change < len(schedule) and schedule[next_change][0] <= k:
+                _, i, rng = schedule[next_change]
+                lo, hi = (robot.lower[i], robot.upper[i]) if rng is None else rng
+                planner.set_joint_range(i, lo, hi)
+                next_change += 1
+            stop = min(steps, k + size)
+            if next_change < len(schedule):
+                stop = min(stop, schedule[next_change][0])
+            sample = (k // SAMPLE_EVERY + 1) * SAMPLE_EVERY  # the next timed step
+            chunk0 = k
+            if k % SAMPLE_EVERY != 0:
+                step.pack(settings)
+                n_run, q_new = run_steps(
+                    q, 0, min(stop, sample) - chunk0,
+                    table.p[chunk0:], table.R_base[chunk0:], table.omega[chunk0:],
+                    table.v[chunk0:], base.R_world_ee, base.obstacle_center,
+                    float(base.obstacle_radius), planner.h0, planner.lower, planner.upper,
+                    step.values, step.flags, solver == "hybrid", dt, step.threshold,
+                    buf_q, buf_dq, buf_att, buf_ee, buf_act, buf_flags, buf_mom,
+                    joints, step.forward_static[6:], step.step_static,
+                )  # fmt: skip
+                k = chunk0 + n_run
+            else:
+                q_new = q
+            if k < stop:  # a sampled step or one needing coal: the Python path, timed
+                targets = table.at(k)
+                t0 = time.perf_counter()
+                result = planner.step(q_new, targets, dt)
+                step_times.append(time.perf_counter() - t0)
+                row = k - chunk0
+                buf_q[row] = q_new
+                buf_dq[row] = result.dtheta
+                buf_att[row] = result.attitude_error
+                buf_ee[row] = result.ee_position_error
+                buf_act[row] = result.constraints.activation
+                buf_flags[row] = (
+                    result.hard_stage_engaged,
+                    result.hard_stage_attitude_exact,
+                    result.ee_out_of_reach,
+                )
+                q_new = sim.step(q_new, result.dtheta, dt)
+                buf_mom[row] = momentum_residual(sim, q_new, result.dtheta)
+                k += 1
+            _record(trace, table, buf_q, buf_dq, buf_att, buf_ee, buf_act, buf_flags, buf_mom,
+                    act_columns, planner, chunk0, k, rate, every)  # fmt: skip
+            if recorder is not None:
+                for j in range(chunk0, k):
+                    if recorder.due(j * dt):
+                        recorder.frame(j * dt, buf_q[j - chunk0], table.at(j))
+            if on_step is not None:
+                for j in range(chunk0, k):
+                    on_step(j)
+            if progress is not None:
+                progress.update(k)
+            q = q_new
+    except BaseException:
+        if recorder is not None:
+            recorder.close()
+        raise
+    wall = time.perf_counter() - wall0
+    return trace, step_times, wall, recorder
+
+
+def _record(
+    trace: TraceRecorder,
+    table: TargetTable,
+    q: np.ndarray,
+    dq: np.ndarray,
+    att: np.ndarray,
+    ee: np.ndarray,
+    act: np.ndarray,
+    flags: np.ndarray,
+    momentum: np.ndarray,
+    act_columns: np.ndarray,
+    planner: Planner,
+    k0: int,
+    k1: int,
+    rate: float,
+    every: int,
+) -> None:
+    """Rows ``k0 .. k1 − 1`` (those with ``k % every == 0``) into the trace."""
+    first = -(-k0 // every) * every
+    ks = np.arange(first, k1, every)
+    if ks.size == 0:
+        return
+    rows = ks - k0
+    trace.extend(
+        t=ks / rate,
+        q=q[rows],
+        dq=dq[rows],
+        att_err=att[rows],
+        ee_err=ee[rows],
+        act_columns=act_columns,
+        act=act[rows],
+        target=table.p[ks],
+        momentum=momentum[rows],
+        lower=planner.lower,
+        upper=planner.upper,
+        hard_stage=flags[rows, 0],
+        out_of_reach=flags[rows, 2],
+    )

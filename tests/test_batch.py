@@ -1,0 +1,55 @@
+"""The batch runner (app/batch.py) against the ControlLoop: the same trace, step for step."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from space_teleop.app.errors import AppError
+from space_teleop.app.scenarios import BUILTIN, load_scenario
+from space_teleop.app.simulate import run_scenario
+
+
+@pytest.mark.parametrize("name", BUILTIN)
+def test_batch_trace_equals_control_loop_trace(space_robot, name):
+    """1.5 s of every built-in scenario (range changes included where scheduled early):
+    q and θ̇ agree to 1e-12 (the same compiled arithmetic; only the calls are grouped),
+    activations and flags exactly, the momentum residual to 1e-12 N s (the loop uses
+    pinocchio's momentum, the batch the compiled centroidal map: both ~1e-15)."""
+    scenario = load_scenario(name)
+    loop = run_scenario(space_robot, scenario, "hybrid", duration=1.5, engine="loop")
+    batch = run_scenario(space_robot, scenario, "hybrid", duration=1.5, engine="batch")
+    a, b = loop.trace, batch.trace
+    assert a.count == b.count == 1500
+    k = a.count
+    np.testing.assert_allclose(b.q[:k], a.q[:k], rtol=0, atol=1e-12)
+    np.testing.assert_allclose(b.dq[:k], a.dq[:k], rtol=0, atol=1e-12)
+    np.testing.assert_allclose(b.act[:k], a.act[:k], rtol=0, atol=1e-12)
+    np.testing.assert_allclose(b.momentum[:k], a.momentum[:k], rtol=0, atol=1e-12)
+    assert np.array_equal(b.hard_stage[:k], a.hard_stage[:k])
+    assert np.array_equal(b.lower[:k], a.lower[:k]) and np.array_equal(b.upper[:k], a.upper[:k])
+    np.testing.assert_allclose(b.target[:k], a.target[:k], rtol=0, atol=0)
+    assert batch.summary["engine"] == "batch" and loop.summary["engine"] == "loop"
+    assert batch.summary["planner_step_us"]["timed_steps"] >= 1500 // 50
+
+
+def test_batch_with_every_and_schedule(space_robot):
+    """--every 7 keeps rows 0, 7, 14, …; the range changes of joint-limits (t = 0 and
+    t = 14.5 s) land on the same rows as in the loop."""
+    scenario = load_scenario("joint-limits")
+    loop = run_scenario(space_robot, scenario, "hybrid", duration=15.0, every=7, engine="loop")
+    batch = run_scenario(space_robot, scenario, "hybrid", duration=15.0, every=7, engine="batch")
+    a, b = loop.trace, batch.trace
+    assert a.count == b.count
+    np.testing.assert_array_equal(b.t[: b.count], a.t[: a.count])
+    np.testing.assert_allclose(b.q[: b.count], a.q[: a.count], rtol=0, atol=1e-12)
+    np.testing.assert_array_equal(b.lower[: b.count], a.lower[: a.count])
+    changed = np.flatnonzero(np.any(a.lower[1 : a.count] != a.lower[: a.count - 1], axis=1))
+    assert changed.size == 1  # the t = 14.5 s change is inside the run
+
+
+def test_batch_refuses_numpy_solvers(space_robot):
+    with pytest.raises(AppError, match="compiled solver"):
+        run_scenario(space_robot, load_scenario("circle"), "rns-strict", engine="batch")
+    with pytest.raises(AppError, match="unknown engine"):
+        run_scenario(space_robot, load_scenario("circle"), "hybrid", engine="warp")
