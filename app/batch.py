@@ -158,7 +158,7 @@ def run_scenario_batch(
                     table.p[chunk0:], table.R_base[chunk0:], table.omega[chunk0:],
                     table.v[chunk0:], base.R_world_ee, base.obstacle_center,
                     float(base.obstacle_radius), planner.h0, planner.lower, planner.upper,
-                    step.values, step.flags, solver == "hybrid", dt, step.threshold,
+                    step.values, step.flags, solver == "hybrid", dt, step.threshold, step.gjk_guess,
                     buf_q, buf_dq, buf_att, buf_ee, buf_act, buf_flags, buf_mom,
                     joints, step.forward_static[6:], step.step_static,
                 )  # fmt: skip

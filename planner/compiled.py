@@ -227,9 +227,13 @@ class CompiledStep:
     """Static tables plus the per-step sequence of pinocchio, coal and compiled calls.
 
     ``reach`` [m] is the arm's reach from the shoulder (``ee_out_of_reach``).
+    ``use_gjk``: exact distances of non-sphere primitive pairs by the compiled GJK
+    (:mod:`.kernels.gjk`); False sends them all to coal, as the reference path does.
     """
 
-    def __init__(self, robot: RobotModel, clearance: Clearance, reach: float) -> None:
+    def __init__(
+        self, robot: RobotModel, clearance: Clearance, reach: float, use_gjk: bool = True
+    ) -> None:
         self.robot = robot
         self.clearance = clearance
         self.joints = jt = joint_table(robot)
@@ -246,8 +250,9 @@ class CompiledStep:
             *(jt.parent, jt.kind, jt.idx_q, jt.axis, jt.R_parent_joint, jt.p_parent_joint),
             *(pt.shape_joint, pt.shape_R, pt.shape_p, pt.shape_kind, pt.shape_size),
             *(pt.pair_first, pt.pair_second, pt.proxy_a, pt.proxy_b, pt.a_size, pt.b_box),
-            *(pt.b_size, clearance.obstacle_id),
+            *(pt.b_size, clearance.obstacle_id, bool(use_gjk)),
         )
+        self.gjk_guess = np.zeros((len(clearance.pairs), 3))  # warm starts, per pair
         self.step_static = (
             *(jt.support, self.ee_joint, self.R_joint_ee, self.p_joint_ee, self.v_max),
             *(self.bounded, pt.pair_joints, SHOULDER_JOINT, float(reach), RANK_TOL),
@@ -301,6 +306,7 @@ class CompiledStep:
             np.asarray(targets.obstacle_center, dtype=float),
             float(targets.obstacle_radius),
             self.threshold,
+            self.gjk_guess,
             *self.forward_static,
         )
         if n_exact and s.clearance_enabled:

@@ -149,9 +149,12 @@ class Planner:
         settings: PlannerSettings | None = None,
         h0: np.ndarray | None = None,
         compiled: bool = True,
+        use_gjk: bool = True,
     ) -> None:
         """``compiled``: run the hybrid solvers through :mod:`.compiled` (same law, tested
-        equal; False runs the numpy reference path for every solver)."""
+        equal; False runs the numpy reference path for every solver). ``use_gjk``: the
+        compiled path computes non-sphere pair distances itself (else coal, like the
+        reference path)."""
         self.robot = robot
         self.settings = settings if settings is not None else PlannerSettings()
         get_solver(self.settings.solver)  # fail early on a bad name
@@ -165,7 +168,9 @@ class Planner:
         self.joint_velocity = JointVelocityLimit(robot)
         self.clearance = Clearance(robot)
         self._reach = self._estimate_reach()
-        self._compiled = CompiledStep(robot, self.clearance, self._reach) if compiled else None
+        self._compiled = (
+            CompiledStep(robot, self.clearance, self._reach, use_gjk) if compiled else None
+        )
         self._label_cache: dict[tuple[str, ...], tuple[tuple[str, ...], tuple[str, ...]]] = {}
         self._compiled_labels: dict[tuple[bool, ...], tuple[tuple[str, ...], tuple[str, ...]]] = {}
 

@@ -222,7 +222,7 @@ def test_broad_phase_never_misses_a_pair(robot):
 def _forward(step: CompiledStep, q, targets: Targets, threshold: float):
     center = np.asarray(targets.obstacle_center, dtype=float)
     radius = float(targets.obstacle_radius)
-    return kgeo.forward(q, center, radius, threshold, *step.forward_static)
+    return kgeo.forward(q, center, radius, threshold, step.gjk_guess, *step.forward_static)
 
 
 def _context(planner: Planner, q, theta, targets):
@@ -234,6 +234,89 @@ def _context(planner: Planner, q, theta, targets):
         planner.robot, kin, theta, planner.dtheta_prev, planner.lower, planner.upper, targets,
         planner.settings,
     )  # fmt: skip
+
+
+def _random_shape(rng: np.random.Generator):
+    import coal
+
+    kind = int(rng.integers(0, 4))
+    size = rng.uniform(0.05, 0.5, 3)
+    if kind == 0:
+        return kind, size, coal.Sphere(size[0])
+    if kind == 1:
+        return kind, size, coal.Box(*(2 * size))
+    if kind == 2:
+        return kind, size, coal.Cylinder(size[0], 2 * size[1])
+    return kind, size, coal.Capsule(size[0], 2 * size[1])
+
+
+def test_gjk_matches_coal():
+    """3 000 seeded random pairs of spheres, boxes, cylinders and capsules.
+
+    Separated pairs: the distance to 5e-10 m (both stop at a 1e-10 duality gap), the
+    witness points to 1e-4 m (on curved surfaces a gap ε moves them by ~√(2rε)), the
+    normal to 1e-4. Overlapping pairs are refused (coal's EPA takes them). A warm start
+    gives the same distance.
+    """
+    import coal
+
+    from space_teleop.planner.kernels.gjk import gjk_distance
+
+    rng = np.random.default_rng(9)
+    request = coal.DistanceRequest()
+    request.gjk_tolerance = 1e-10
+    separated = refused = 0
+    for _ in range(3000):
+        (ka, sa, ga), (kb, sb, gb) = _random_shape(rng), _random_shape(rng)
+        RA, RB = _rotation(rng), _rotation(rng)
+        cA = rng.normal(scale=0.2, size=3)
+        cB = cA + rng.normal(scale=0.8, size=3)
+        out, guess = np.zeros(9), np.zeros(3)
+        ok, d = gjk_distance(ka, sa, cA, RA, kb, sb, cB, RB, 1e-10, out, guess)
+        result = coal.DistanceResult()
+        d_ref = coal.distance(
+            ga, coal.Transform3s(RA, cA), gb, coal.Transform3s(RB, cB), request, result
+        )
+        if not ok:
+            assert d_ref < 1e-6  # only touching or overlapping pairs are refused
+            refused += 1
+            continue
+        separated += 1
+        assert d == pytest.approx(d_ref, abs=5e-10)
+        np.testing.assert_allclose(out[0:3], result.getNearestPoint1(), atol=1e-4)
+        np.testing.assert_allclose(out[3:6], result.getNearestPoint2(), atol=1e-4)
+        np.testing.assert_allclose(out[6:9], result.normal, atol=1e-4)
+        ok2, d2 = gjk_distance(ka, sa, cA, RA, kb, sb, cB, RB, 1e-10, np.zeros(9), guess)
+        assert ok2 and d2 == pytest.approx(d, abs=2e-10)
+    assert separated > 1500 and refused > 50
+
+
+def test_gjk_and_coal_give_the_same_commands(space_robot):
+    """The compiled step with GJK vs with coal for non-sphere pairs, along 3 s of the
+    clearance-wander scenario (arm–body rows active): the same active rows, θ̇ within
+    1e-4 rad/s (0.025 % of the smallest speed limit; measured 4.6e-5 over 6 s). The
+    difference is coal's: its witness points on curved surfaces are off by ~1e-5 m at
+    its 1e-10 gap (tightening GJK's own tolerance to 1e-12 does not reduce it)."""
+    from space_teleop.app.scenarios import load_scenario
+
+    robot = space_robot
+    scenario = load_scenario("clearance-wander")
+    settings = scenario.planner_settings("hybrid")
+    with_gjk = Planner(robot, settings)
+    with_coal = Planner(robot, scenario.planner_settings("hybrid"), use_gjk=False)
+    q = robot.configuration(scenario.initial_theta(robot))
+    program, start = scenario.motion(robot), with_coal.default_targets(q)
+    sim = Simulator(robot)
+    active = 0
+    for k in range(3000):
+        targets = program(k * 1e-3, start)
+        a = with_gjk.step(q, targets, 1e-3)
+        b = with_coal.step(q, targets, 1e-3)
+        np.testing.assert_allclose(a.dtheta, b.dtheta, rtol=0, atol=1e-4)
+        assert a.active_constraints == b.active_constraints
+        active += sum(1 for n in b.active_constraints if "clearance" in n and "obstacle" not in n)
+        q = sim.step(q, b.dtheta, 1e-3)
+    assert active > 1000  # arm–body clearance rows were exercised
 
 
 # --- the whole step ---------------------------------------------------------------
@@ -257,13 +340,14 @@ SETTING_CASES = {
 def test_compiled_step_equals_reference(robot, solver, case):
     """Compiled and numpy paths give the same step along a closed-loop run.
 
-    800 steps at 1 kHz toward a far target with a joint range narrowed past its angle
-    and the obstacle at the end effector, so joint, speed and clearance rows switch on
-    and the hard stage engages. θ̇ agrees to 1e-9 rad/s (both solve the same normal
-    equations; the SVDs differ in method, ~1e-13 here); every reported activation to
-    1e-9, and margins of active rows to 1e-9.
+    Both ask coal for non-sphere pairs here (``use_gjk=False``; GJK is compared with
+    coal in :func:`test_gjk_matches_coal`). 800 steps at 1 kHz toward a far target with
+    a joint range narrowed past its angle and the obstacle at the end effector, so
+    joint, speed and clearance rows switch on and the hard stage engages. θ̇ agrees to
+    1e-9 rad/s (both solve the same normal equations; the SVDs differ in method,
+    ~1e-13 here); every reported activation to 1e-9, and margins of active rows to 1e-9.
     """
-    compiled, reference = Planner(robot), Planner(robot, compiled=False)
+    compiled, reference = Planner(robot, use_gjk=False), Planner(robot, compiled=False)
     for p in (compiled, reference):
         p.set_solver(solver)
         for name, value in SETTING_CASES[case].items():

@@ -63,6 +63,7 @@ def run_steps(
     compensate,
     dt,
     threshold,
+    gjk_guess,
     out_q,
     out_dtheta,
     out_att,
@@ -93,7 +94,7 @@ def run_steps(
     for k in range(k0, k1):
         forward_kinematics_into(q, parent, kind, idx_q, axis, R_pj, p_pj, R_w, p_w, theta)
         distance, witness, needs = clearance_distances(
-            R_w, p_w, *shapes, obstacle_center, obstacle_radius, threshold
+            R_w, p_w, *shapes, obstacle_center, obstacle_radius, threshold, gjk_guess
         )
         if clearance_on and needs.any():
             return k, q

@@ -4,8 +4,9 @@ Forward kinematics is the standard recursion ``ᵒMᵢ = ᵒMₚ · placementᵢ
 with a free-flyer root; it is checked against pinocchio's ``data.oMi`` in
 ``tests/test_kernels.py``. The broad phase bounds each collision pair's distance from
 below with simple proxies (a capsule around a cylinder, a sphere around anything
-else, the exact box for boxes), so only pairs that may be inside their buffer go to
-coal for the exact distance; no pair that could be active is skipped.
+else, the exact box for boxes), so only pairs that may be inside their buffer get an
+exact distance: closed form for sphere pairs, GJK (:mod:`.gjk`) for other primitives,
+coal for the rest and for overlaps. No pair that could be active is skipped.
 """
 
 from __future__ import annotations
@@ -15,11 +16,11 @@ import math
 import numpy as np
 
 from . import kernel
+from .gjk import SHAPE_BOX, SHAPE_CAPSULE, SHAPE_CYLINDER, SHAPE_OTHER, SHAPE_SPHERE, gjk_distance
 
+GJK_TOLERANCE = 1e-10  # [m] duality gap at which GJK stops (coal's is set to the same)
 # joint kinds (``JointTable.kind``)
 ROOT, REVOLUTE, PRISMATIC, CONTINUOUS = 0, 1, 2, 3
-# collision shapes (``ProxyTable.shape_kind``); OTHER shapes (meshes, ...) always go to coal
-SHAPE_SPHERE, SHAPE_BOX, SHAPE_CYLINDER, SHAPE_CAPSULE, SHAPE_OTHER = 0, 1, 2, 3, 4
 GOLDEN_BRACKET = 1e-4  # [m] golden-section search stops at this bracket (bound loosened by it)
 
 
@@ -345,9 +346,11 @@ def clearance_distances(
     b_box: np.ndarray,
     b_size: np.ndarray,
     obstacle: int,
+    use_gjk: bool,
     obstacle_center: np.ndarray,
     obstacle_radius: float,
     threshold: float,
+    gjk_guess: np.ndarray,
 ):
     """Pair distances [m], witnesses and which pairs still need an exact query (coal).
 
@@ -356,9 +359,10 @@ def clearance_distances(
     bound from its proxies: side ``a`` a capsule (radius ``a_size[k, 0]``, half length
     ``a_size[k, 1]``, 0: a sphere), side ``b`` a box (``b_box[k]``, half sides
     ``b_size[k]``) or a sphere (radius ``b_size[k, 0]``); if the bound is below
-    ``threshold`` the pair is flagged for coal. Returns ``(distance, witness (m, 9),
-    needs_exact)``; witness rows hold the first body's point, the second's, and the
-    unit normal first → second (coal's convention).
+    ``threshold`` the pair's exact distance comes from GJK (``use_gjk``, primitives
+    only, warm-started from ``gjk_guess[k]``) or, failing that, is flagged for coal.
+    Returns ``(distance, witness (m, 9), needs_exact)``; witness rows hold the first
+    body's point, the second's, and the unit normal first → second (coal's convention).
     """
     m = proxy_a.shape[0]
     distance = np.empty(m)
@@ -423,7 +427,17 @@ def clearance_distances(
         else:
             rb = obstacle_radius if b == obstacle else b_size[k, 0]
             distance[k] = _segment_point(ca, rotations[a], hl, centers[b]) - ra - rb
-        needs_exact[k] = distance[k] < threshold
+        if distance[k] < threshold:
+            if use_gjk and shape_kind[g1] != SHAPE_OTHER and shape_kind[g2] != SHAPE_OTHER:
+                ok, d = gjk_distance(
+                    shape_kind[g1], shape_size[g1], centers[g1], rotations[g1],
+                    shape_kind[g2], shape_size[g2], centers[g2], rotations[g2],
+                    GJK_TOLERANCE, witness[k], gjk_guess[k],
+                )  # fmt: skip
+                if ok:
+                    distance[k] = d
+                    continue
+            needs_exact[k] = True
     return distance, witness, needs_exact
 
 
@@ -433,6 +447,7 @@ def forward(
     obstacle_center,
     obstacle_radius,
     threshold,
+    gjk_guess,
     parent,
     kind,
     idx_q,
@@ -452,12 +467,13 @@ def forward(
     b_box,
     b_size,
     obstacle,
+    use_gjk,
 ):
     """Joint poses and coordinates, and the clearance distances, in one call.
 
     Returns ``(R_world_joint, p_world_joint, θ per joint, distance, witness,
     needs_exact, number needing exact)`` (see :func:`clearance_distances`). The
-    arguments after ``threshold`` are the robot's static tables (planner.compiled).
+    arguments after ``gjk_guess`` are the robot's static tables (planner.compiled).
     """
     R_w, p_w, theta = forward_kinematics(
         q, parent, kind, idx_q, axis, R_parent_joint, p_parent_joint
@@ -478,8 +494,10 @@ def forward(
         b_box,
         b_size,
         obstacle,
+        use_gjk,
         obstacle_center,
         obstacle_radius,
         threshold,
+        gjk_guess,
     )
     return R_w, p_w, theta, distance, witness, needs_exact, int(needs_exact.sum())

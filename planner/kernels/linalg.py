@@ -149,10 +149,10 @@ def svd_thin(A: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         for j in range(n):
             scale = max(scale, abs(A[i, j]))
     B = np.empty((n, m))
-    inv_scale = 1.0 / scale if scale > 0.0 else 0.0
+    divisor = scale if scale > 0.0 else 1.0  # divide: 1/scale overflows for subnormals
     for i in range(m):
         for j in range(n):
-            B[j, i] = A[i, j] * inv_scale
+            B[j, i] = A[i, j] / divisor
     W = np.eye(m)
     eps = 1e-15
     for _ in range(JACOBI_SWEEPS):
