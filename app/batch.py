@@ -23,12 +23,12 @@ import numpy as np
 from space_teleop.planner.compiled import COMPILED_SOLVERS, momentum_residual
 from space_teleop.planner.kernels.batch import run_steps
 from space_teleop.planner.model import RobotModel
-from space_teleop.planner.planner import Planner, validate_targets
+from space_teleop.planner.planner import ROTATION_TOL, Planner, validate_targets
 from space_teleop.planner.simulator import Simulator
 from space_teleop.planner.types import Targets
 
 from .errors import AppError
-from .scenarios import Scenario
+from .scenarios import Scenario, TargetProgram
 from .trace import TraceRecorder
 
 SAMPLE_EVERY = 50  # every this many steps one goes through Planner.step, timed
@@ -36,29 +36,19 @@ CHUNK = 2000  # steps per compiled call at most (bounds the per-chunk buffers)
 
 
 class TargetTable:
-    """The scenario program evaluated at every step, as arrays the kernel reads."""
+    """The scenario program evaluated at every step (one vectorised call), as arrays."""
 
-    def __init__(
-        self, program: Callable[[float, Targets], Targets], base: Targets, steps: int, dt: float
-    ) -> None:
+    def __init__(self, program: TargetProgram, base: Targets, steps: int, dt: float) -> None:
         self.base = base
-        self.p = np.empty((steps, 3))
-        self.R_base = np.empty((steps, 3, 3))
-        self.omega = np.empty((steps, 3))
-        self.v = np.empty((steps, 3))
-        for k in range(steps):
-            targets = program(k * dt, base)
-            validate_targets(targets)
-            if not (
-                np.array_equal(targets.R_world_ee, base.R_world_ee)
-                and np.array_equal(targets.obstacle_center, base.obstacle_center)
-                and targets.obstacle_radius == base.obstacle_radius
-            ):
-                raise AppError("batch runs need a program that leaves R_world_ee and the obstacle")
-            self.p[k] = targets.p_world_ee
-            self.R_base[k] = targets.R_world_base
-            self.omega[k] = targets.omega_ref_world
-            self.v[k] = targets.v_ref_world_ee
+        times = np.arange(steps) * dt
+        self.p, self.R_base, self.v, self.omega = program.table(times, base)
+        if not (np.isfinite(self.p).all() and np.isfinite(self.v).all()):
+            raise AppError("the scenario program produced a non-finite target")
+        if not np.isfinite(self.omega).all() or not np.isfinite(self.R_base).all():
+            raise AppError("the scenario program produced a non-finite target")
+        gram = np.einsum("kji,kjl->kil", self.R_base, self.R_base) - np.eye(3)
+        if steps and (np.abs(gram).max() > ROTATION_TOL or np.linalg.det(self.R_base).min() < 0):
+            raise AppError("the scenario program produced a base target that is not a rotation")
 
     def at(self, k: int) -> Targets:
         """Step ``k``'s targets as a :class:`Targets` (fresh arrays)."""

@@ -120,3 +120,27 @@ def test_programs_are_continuous_and_velocity_consistent(space_robot, name):
         np.testing.assert_allclose(program(t, start).v_ref_world_ee, fd, atol=1e-5)
     end = program(scenario.duration + 1.0, start)
     assert np.all(np.isfinite(end.p_world_ee))
+
+
+@pytest.mark.parametrize("name", BUILTIN)
+def test_program_table_is_pointwise(space_robot, name):
+    """The vectorised table at many times equals the program called at each time alone
+    (segment boundaries, holds before/after segments and the end included)."""
+
+    scenario = load_scenario(name)
+    program = scenario.motion(space_robot)
+    q = space_robot.configuration(scenario.initial_theta(space_robot))
+    start = Planner(space_robot).default_targets(q)
+    edges = [t for seg in scenario.segments for t in (seg.t0, seg.t1)]
+    times = np.unique(np.r_[np.linspace(-0.5, scenario.duration + 1.0, 97), edges])
+    p, R, v, w = program.table(times, start)
+    for k, t in enumerate(times):
+        one = program(float(t), start)
+        np.testing.assert_array_equal(one.p_world_ee, p[k])
+        np.testing.assert_array_equal(one.R_world_base, R[k])
+        np.testing.assert_array_equal(one.v_ref_world_ee, v[k])
+        np.testing.assert_array_equal(one.omega_ref_world, w[k])
+    np.testing.assert_allclose(
+        np.einsum("kji,kjl->kil", R, R), np.broadcast_to(np.eye(3), R.shape), atol=1e-12
+    )
+    assert np.all(v[times >= scenario.duration] == 0.0)
