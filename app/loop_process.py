@@ -23,6 +23,7 @@ from typing import Any
 
 import numpy as np
 
+from space_teleop.planner.compiled import warm_up
 from space_teleop.planner.model import RobotModel, from_urdf
 from space_teleop.planner.types import PlannerSettings, Targets
 
@@ -46,6 +47,7 @@ def _child_main(
         _try_realtime_priority()
     urdf_path, ee_frame, package_dirs = spec
     robot = from_urdf(Path(urdf_path), ee_frame, package_dirs=[Path(d) for d in package_dirs])
+    warm_up()  # load the compiled kernels now: "ready" means the first tick runs at speed
     loop = ControlLoop(robot, **loop_kwargs)
     loop._realtime = realtime
     out.put(("snapshot", loop.snapshot))

@@ -151,39 +151,42 @@ def integrate(q: np.ndarray, u: np.ndarray, kind, idx_q, idx_v) -> np.ndarray:
 
 @kernel
 def integrate_into(q, u, kind, idx_q, idx_v, out, W) -> None:
-    """:func:`integrate` into ``out`` with scratch ``W`` (4, 3, 3)."""
+    """:func:`integrate` into ``out`` with scratch ``W`` (≥ 3, 3, 3)."""
     out[:] = q
     for j in range(1, kind.shape[0]):
         iq, iv = idx_q[j], idx_v[j]
         if kind[j] == ROOT:
-            R0, P, dR, R = W[0], W[1], W[2], W[3]
-            quaternion_matrix(q[iq + 3], q[iq + 4], q[iq + 5], q[iq + 6], R0)
-            # exp(u_b) = (dR, V ρ): dR = I + (sin θ/θ) φ^ + a φ^², V = I + a φ^ + b φ^²
+            # q_base ⊕ u_b = M exp(u_b): p + R V ρ and the quaternion product q ⊗ exp(φ)
+            R0, P, P2 = W[0], W[1], W[2]
+            qx, qy, qz, qw = q[iq + 3], q[iq + 4], q[iq + 5], q[iq + 6]
+            quaternion_matrix(qx, qy, qz, qw, R0)
             f0, f1, f2 = u[iv + 3], u[iv + 4], u[iv + 5]
             theta = math.sqrt(f0 * f0 + f1 * f1 + f2 * f2)
             a, b, _, _ = _so3_coefficients(theta)
-            sinc = 1.0 - t2_over_6(theta) if theta < 1e-2 else math.sin(theta) / theta
             _skew_into(f0, f1, f2, P)
-            _mm3(P, P, R)  # φ^², then R0 dR below
-            for i in range(3):
-                for k in range(3):
-                    dR[i, k] = (1.0 if i == k else 0.0) + sinc * P[i, k] + a * R[i, k]
-            dp = np.empty(3)  # V ρ
+            _mm3(P, P, P2)
+            dp = np.empty(3)  # V ρ,  V = I + a φ^ + b φ^²
             for i in range(3):
                 acc = u[iv + i]
                 for k in range(3):
-                    acc += (a * P[i, k] + b * R[i, k]) * u[iv + k]
+                    acc += (a * P[i, k] + b * P2[i, k]) * u[iv + k]
                 dp[i] = acc
             for i in range(3):
                 out[iq + i] = q[iq + i] + R0[i, 0] * dp[0] + R0[i, 1] * dp[1] + R0[i, 2] * dp[2]
-            _mm3(R0, dR, R)
-            quat = quaternion_from_matrix(R)
-            dot = 0.0
-            for k in range(4):
-                dot += quat[k] * q[iq + 3 + k]
-            sign = -1.0 if dot < 0.0 else 1.0  # nearest the previous: continuous in time
-            for k in range(4):
-                out[iq + 3 + k] = sign * quat[k]
+            if theta == 0.0:
+                continue  # no rotation: the quaternion stays exactly as it was
+            half = 0.5 * theta
+            # sin(θ/2)/θ, with its series near 0
+            k_s = 0.5 - theta * theta / 48.0 if theta < 1e-4 else math.sin(half) / theta
+            dx, dy, dz, dw = k_s * f0, k_s * f1, k_s * f2, math.cos(half)
+            x = qw * dx + qx * dw + qy * dz - qz * dy
+            y = qw * dy - qx * dz + qy * dw + qz * dx
+            z = qw * dz + qx * dy - qy * dx + qz * dw
+            w = qw * dw - qx * dx - qy * dy - qz * dz
+            scale = 1.5 - 0.5 * (x * x + y * y + z * z + w * w)  # first-order renormalise
+            out[iq + 3], out[iq + 4], out[iq + 5], out[iq + 6] = (
+                x * scale, y * scale, z * scale, w * scale
+            )  # fmt: skip
         elif kind[j] == CONTINUOUS:
             c, s = math.cos(u[iv]), math.sin(u[iv])
             c0, s0 = q[iq], q[iq + 1]
@@ -191,38 +194,6 @@ def integrate_into(q, u, kind, idx_q, idx_v, out, W) -> None:
             out[iq + 1] = s * c0 + c * s0
         else:
             out[iq] = q[iq] + u[iv]
-
-
-@kernel
-def quaternion_from_matrix(R: np.ndarray) -> np.ndarray:
-    """Unit quaternion ``(x, y, z, w)`` of a rotation matrix (Shepperd's method)."""
-    out = np.empty(4)
-    tr = R[0, 0] + R[1, 1] + R[2, 2]
-    if tr > 0.0:
-        s = 2.0 * math.sqrt(1.0 + tr)
-        out[3] = 0.25 * s
-        out[0] = (R[2, 1] - R[1, 2]) / s
-        out[1] = (R[0, 2] - R[2, 0]) / s
-        out[2] = (R[1, 0] - R[0, 1]) / s
-    elif R[0, 0] > R[1, 1] and R[0, 0] > R[2, 2]:
-        s = 2.0 * math.sqrt(1.0 + R[0, 0] - R[1, 1] - R[2, 2])
-        out[3] = (R[2, 1] - R[1, 2]) / s
-        out[0] = 0.25 * s
-        out[1] = (R[0, 1] + R[1, 0]) / s
-        out[2] = (R[0, 2] + R[2, 0]) / s
-    elif R[1, 1] > R[2, 2]:
-        s = 2.0 * math.sqrt(1.0 + R[1, 1] - R[0, 0] - R[2, 2])
-        out[3] = (R[0, 2] - R[2, 0]) / s
-        out[0] = (R[0, 1] + R[1, 0]) / s
-        out[1] = 0.25 * s
-        out[2] = (R[1, 2] + R[2, 1]) / s
-    else:
-        s = 2.0 * math.sqrt(1.0 + R[2, 2] - R[0, 0] - R[1, 1])
-        out[3] = (R[1, 0] - R[0, 1]) / s
-        out[0] = (R[0, 2] + R[2, 0]) / s
-        out[1] = (R[1, 2] + R[2, 1]) / s
-        out[2] = 0.25 * s
-    return out / math.sqrt(np.sum(out * out))
 
 
 @kernel
