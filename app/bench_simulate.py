@@ -1,9 +1,12 @@
 """Headless throughput of ``simulate``: the six built-in scenarios with one solver at 1 kHz.
 
-Run as ``python -m space_teleop.app.bench_simulate [--duration S] [--algorithm NAME]``.
-Each run is exactly what ``simulate`` does (ControlLoop + trace recording, no plots or
-recording); the figure is simulated time / wall time. The target is ≥ 20× real time
-at 1 kHz (≤ 50 µs per step); the per-step split shows where the time goes.
+Run as ``python -m space_teleop.app.bench_simulate [--duration S] [--algorithm NAME]
+[--engine auto|loop|batch]``. Each run is exactly what ``simulate`` does (the chosen
+engine + trace recording, no plots or recording); the figure is simulated time / wall
+time, wall time including the precomputed target table. The target is ≥ 20× real time
+at 1 kHz (≤ 50 µs per step). The planner figure is the median of the steps that ran
+through ``Planner.step`` and were timed (all steps with the loop engine; every 50th and
+the coal steps with the batch engine).
 """
 
 from __future__ import annotations
@@ -18,7 +21,7 @@ from space_teleop.planner.model import default_robot
 from space_teleop.planner.planner import SOLVER_NAMES
 
 from .scenarios import BUILTIN, load_scenario
-from .simulate import run_scenario
+from .simulate import ENGINES, run_scenario
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -26,13 +29,17 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--algorithm", default="hybrid", choices=SOLVER_NAMES)
     parser.add_argument("--rate", type=float, default=1000.0, help="[Hz]")
     parser.add_argument("--duration", type=float, help="[s] per scenario (default: full)")
+    parser.add_argument("--engine", default="auto", choices=ENGINES)
     parser.add_argument("--json", action="store_true", help="print one JSON object")
     args = parser.parse_args(argv)
     robot = default_robot()
     rows = []
     for name in BUILTIN:
         scenario = load_scenario(name)
-        res = run_scenario(robot, scenario, args.algorithm, rate=args.rate, duration=args.duration)
+        res = run_scenario(
+            robot, scenario, args.algorithm, rate=args.rate, duration=args.duration,
+            engine=args.engine,
+        )  # fmt: skip
         s = res.summary
         per_step = 1e6 * s["wall_time_s"] / s["steps"]
         rows.append(
@@ -44,14 +51,15 @@ def main(argv: list[str] | None = None) -> int:
                 "realtime_factor": s["realtime_factor"],
                 "per_step_us": per_step,
                 "planner_median_us": s["planner_step_us"]["median"],
+                "engine": s["engine"],
             }
         )
         if not args.json:
             r = rows[-1]
             print(
                 f"{name:<20} {r['steps']} steps in {r['wall_s']:.2f} s wall = "
-                f"{r['realtime_factor']:.2f}× real time ({per_step:.0f} µs/step, planner median "
-                f"{r['planner_median_us']:.0f} µs)",
+                f"{r['realtime_factor']:.2f}× real time ({per_step:.0f} µs/step, {r['engine']}; "
+                f"planner median {r['planner_median_us']:.0f} µs)",
                 flush=True,
             )
     sim = sum(r["sim_s"] for r in rows)

@@ -1,8 +1,11 @@
 """``space-teleop simulate``: run a scenario headless and write trace, summary, plots, recording.
 
-The run goes through :class:`~.loop.ControlLoop` (``run_steps(1)`` per control step,
-the same step code the server runs in real time): the scenario's target program is
-the loop's motion, its joint-range changes are loop commands applied at their times.
+Two engines run the same steps. ``loop`` goes through :class:`~.loop.ControlLoop`
+(``run_steps(1)`` per control step, the code the server runs in real time): the
+scenario's target program is the loop's motion, its joint-range changes are loop
+commands applied at their times. ``batch`` (:mod:`.batch`, the default for the
+compiled hybrid solvers) runs the same sequence in compiled batches, with a trace
+equal to the loop's (tests/test_batch.py).
 Outputs are written into a temporary directory next to ``--out`` and renamed into
 place at the end, so a failed or interrupted run never leaves a directory that looks
 complete.
@@ -345,6 +348,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--fps", type=float, default=30.0, help="recording frame rate")
     parser.add_argument("--no-recording", action="store_true", help="skip recording.viser")
     parser.add_argument("--no-plots", action="store_true", help="skip plots.png")
+    parser.add_argument(
+        "--engine",
+        default="auto",
+        choices=ENGINES,
+        help="loop: the server's ControlLoop, one Python tick per step; batch: the same "
+        "steps in compiled batches (hybrid solvers); auto (default): batch when possible",
+    )
     parser.add_argument("--out", required=True, type=Path, help="output directory")
 
 
@@ -354,6 +364,11 @@ def run(args: argparse.Namespace) -> int:
         raise AppError(f"--duration must be > 0, got {args.duration}")
     if not args.rate > 0:
         raise AppError(f"--rate must be > 0, got {args.rate}")
+    if args.engine == "batch" and args.algorithm not in COMPILED_SOLVERS:
+        raise AppError(
+            f"--engine batch needs a compiled solver ({', '.join(COMPILED_SOLVERS)}), "
+            f"not '{args.algorithm}'"
+        )
     robot = load_robot(args.robot, args.ee_frame)
     tmp = prepare_out(args.out)
     try:
@@ -365,6 +380,7 @@ def run(args: argparse.Namespace) -> int:
             duration=args.duration,
             every=args.every,
             record_fps=None if args.no_recording else args.fps,
+            engine=args.engine,
         )
         write_outputs(result, tmp, f"{scenario.name} — {args.algorithm}", not args.no_plots)
         commit(tmp, args.out)
@@ -374,8 +390,9 @@ def run(args: argparse.Namespace) -> int:
     s = result.summary
     print(
         f"{s['steps']} steps in {s['wall_time_s']:.2f} s wall = {s['realtime_factor']:.2f}× "
-        f"real time at {args.rate:g} Hz (planner step median {s['planner_step_us']['median']:.0f}"
-        f" µs, p99 {s['planner_step_us']['p99']:.0f} µs)"
+        f"real time at {args.rate:g} Hz, {s['engine']} engine (planner step median "
+        f"{s['planner_step_us']['median']:.0f} µs, p99 {s['planner_step_us']['p99']:.0f} µs "
+        f"over {s['planner_step_us']['timed_steps']} timed steps)"
     )
     print(
         f"attitude error max {s['attitude_err_deg']['max']:.4f}°, "
