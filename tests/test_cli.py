@@ -53,3 +53,21 @@ def test_bench_json_lists_every_solver(tmp_path):
         assert entry["median_us"] > 0 and entry["p99_us"] >= entry["median_us"]
         assert entry["ratio_to_bare"] > 1
     assert report["bare_kinematics"]["median_us"] > 0
+
+
+def test_every_subpackage_is_packaged():
+    """pyproject's explicit package list names every folder with an __init__.py (a
+    missing one installs fine and fails only on import, in a non-editable install)."""
+    import re
+
+    root = Path(__file__).resolve().parents[1]
+    text = (root / "pyproject.toml").read_text()
+    block = re.search(r"^packages = \[(.*?)\]", text, re.S | re.M)
+    assert block is not None
+    listed = set(re.findall(r'"([^"]+)"', block.group(1)))
+    found = set()
+    for top in ("app", "planner", "urdf"):
+        for init in (root / top).rglob("__init__.py"):
+            rel = init.parent.relative_to(root / top).parts
+            found.add(".".join(("space_teleop", top, *rel)))
+    assert found == listed
