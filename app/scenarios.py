@@ -588,6 +588,34 @@ class TargetProgram:
         )
 
 
+class TabulatedProgram:
+    """A program sampled once on the control grid ``t = k·dt`` (one vectorised call, at
+    the first call); later calls on the grid are lookups, off-grid calls evaluate."""
+
+    def __init__(self, program: TargetProgram, steps: int, dt: float) -> None:
+        self.program, self.steps, self.dt = program, int(steps), float(dt)
+        self._start: Targets | None = None
+        self._table: tuple[np.ndarray, ...] = ()
+
+    def __call__(self, t: float, start: Targets) -> Targets:
+        if start is not self._start:
+            times = np.arange(self.steps + 1) * self.dt
+            self._table, self._start = self.program.table(times, start), start
+        k = int(round(t / self.dt))
+        if not (0 <= k <= self.steps and k * self.dt == t):
+            return self.program(t, start)
+        p, R, v, w = self._table
+        return Targets(
+            p_world_ee=p[k],
+            R_world_ee=start.R_world_ee,
+            R_world_base=R[k],
+            omega_ref_world=w[k],
+            v_ref_world_ee=v[k],
+            obstacle_center=start.obstacle_center,
+            obstacle_radius=start.obstacle_radius,
+        )
+
+
 def _rotations(axis: np.ndarray, angles: np.ndarray) -> np.ndarray:
     """(K, 3, 3) rotations by ``angles`` about the unit ``axis`` (Rodrigues)."""
     Kx = np.array([[0.0, -axis[2], axis[1]], [axis[2], 0.0, -axis[0]], [-axis[1], axis[0], 0.0]])

@@ -33,7 +33,7 @@ from space_teleop.planner.types import PlannerSettings, Targets
 
 from .errors import AppError, check_regular_file
 from .loop import ControlLoop
-from .scenarios import BUILTIN, Scenario, load_scenario
+from .scenarios import BUILTIN, Scenario, TabulatedProgram, load_scenario
 from .trace import TraceRecorder
 from .warmup import prepare_kernels
 
@@ -160,9 +160,9 @@ def run_scenario(
     if scenario.obstacle is not None:
         center, radius = scenario.obstacle
         loop.update_targets(obstacle_center=np.array(center), obstacle_radius=radius)
-    loop.set_motion(scenario.motion(robot))
     duration = scenario.duration if duration is None else float(duration)
     steps = int(round(duration * rate))
+    loop.set_motion(TabulatedProgram(scenario.motion(robot), steps, 1.0 / rate))
     schedule = [
         (int(round(ch.t * rate)), robot.joint_names.index(ch.joint), ch.range_rad)
         for ch in scenario.joint_ranges

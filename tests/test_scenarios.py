@@ -144,3 +144,18 @@ def test_program_table_is_pointwise(space_robot, name):
         np.einsum("kji,kjl->kil", R, R), np.broadcast_to(np.eye(3), R.shape), atol=1e-12
     )
     assert np.all(v[times >= scenario.duration] == 0.0)
+
+
+def test_tabulated_program_matches_the_program(space_robot):
+    """On the grid a lookup, off the grid (or past its end) the program itself."""
+    from space_teleop.app.scenarios import TabulatedProgram
+
+    scenario = load_scenario("circle")
+    program = scenario.motion(space_robot)
+    start = Planner(space_robot).default_targets(space_robot.q_home())
+    table = TabulatedProgram(program, 2000, 1e-3)
+    for t in (0.0, 0.5, 1.999, 2.0, 0.0005, 2.5):
+        a, b = table(t, start), program(t, start)
+        np.testing.assert_array_equal(a.p_world_ee, b.p_world_ee)
+        np.testing.assert_array_equal(a.R_world_base, b.R_world_base)
+        np.testing.assert_array_equal(a.v_ref_world_ee, b.v_ref_world_ee)
