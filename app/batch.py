@@ -104,18 +104,9 @@ def run_scenario_batch(
         recorder = SceneRecorder(robot, base, fps=record_fps)
     wall0 = time.perf_counter()
     table = TargetTable(scenario.motion(robot), base, steps, dt)
-    step = planner._compiled
-    names, _ = planner._labels_for(
-        [
-            c
-            for c, on in (
-                (planner.joint_position, settings.joint_limits_enabled),
-                (planner.clearance, settings.clearance_enabled),
-                (planner.joint_velocity, settings.velocity_limits_enabled),
-            )
-            if on
-        ]
-    )
+    step = planner.compiled
+    assert step is not None  # Planner(compiled=True) is the default
+    names, _ = planner.report_labels()
     act_columns = np.array([trace_names.index(n) for n in names], dtype=np.int64)
     size = min(CHUNK, max(steps, 1))
     buf_q = np.empty((size, robot.nq))

@@ -341,6 +341,21 @@ class Planner:
             solver=s.solver,
         )
 
+    @property
+    def compiled(self) -> CompiledStep | None:
+        """The compiled path's tables and packed settings (None: numpy reference only)."""
+        return self._compiled
+
+    def report_labels(self) -> tuple[tuple[str, ...], tuple[str, ...]]:
+        """Names and kinds of the rows a step reports with the current settings."""
+        s = self.settings
+        kinds = (
+            (self.joint_position, s.joint_limits_enabled),
+            (self.clearance, s.clearance_enabled),
+            (self.joint_velocity, s.velocity_limits_enabled),
+        )
+        return self._labels_for([c for c, on in kinds if on])
+
     def _labels_for(self, kinds: list[Constraint]) -> tuple[tuple[str, ...], tuple[str, ...]]:
         key = tuple(c.kind for c in kinds)
         labels = self._label_cache.get(key)

@@ -79,7 +79,7 @@ def test_singular_systems_are_reported():
 # --- geometry ---------------------------------------------------------------------
 def test_forward_kinematics_matches_pinocchio(robot):
     """Every joint pose and the end-effector frame to 1e-12 (both robots, random q)."""
-    step = Planner(robot)._compiled
+    step = Planner(robot).compiled
     jt = step.joints
     rng = np.random.default_rng(1)
     data = robot.model.createData()
@@ -97,7 +97,7 @@ def test_forward_kinematics_matches_pinocchio(robot):
 
 def test_support_table_matches_pinocchio_jacobians(robot):
     """Columns outside a joint's support are exactly zero in its pinocchio Jacobian."""
-    step = Planner(robot)._compiled
+    step = Planner(robot).compiled
     q = random_q(robot, np.random.default_rng(2))
     data = robot.model.createData()
     pin.computeJointJacobians(robot.model, data, q)
@@ -194,7 +194,7 @@ def test_broad_phase_never_misses_a_pair(robot):
     inside the buffer is computed exactly (or flagged for coal), and every bound is
     below coal's distance (clipped at 0: penetration depths are not bounded)."""
     planner = Planner(robot)
-    step = planner._compiled
+    step = planner.compiled
     clearance = planner.clearance
     s = planner.settings
     rng = np.random.default_rng(5)
@@ -463,7 +463,7 @@ def test_centroidal_map_and_integrate_match_pinocchio(robot):
         A_ref = pin.computeCentroidalMap(robot.model, data, q)
         np.testing.assert_allclose(A, A_ref, rtol=0, atol=1e-12 * np.abs(A_ref).max())
         u = rng.normal(scale=0.5, size=robot.nv)
-        jt = Planner(robot)._compiled.joints
+        jt = Planner(robot).compiled.joints
         q_next = kd.integrate(q, u, jt.kind, jt.idx_q, jt.idx_v)
         np.testing.assert_allclose(q_next, pin.integrate(robot.model, q, u), atol=1e-12)
 

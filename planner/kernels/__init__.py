@@ -3,8 +3,9 @@
 The readable reference implementation is the numpy code in :mod:`planner.kinematics`,
 :mod:`planner.solvers`, :mod:`planner.constraints` and :mod:`planner.hard_stage`; these
 kernels compute the same quantities without Python's per-call overhead and are tested
-against it. Compiled code is cached on disk (numba ``cache=True``): the first start
-compiles for a few seconds, later starts load the cache.
+against it. Compiled code is cached on disk (numba ``cache=True``): the first run after
+installing compiles for about half a minute, later runs load the cache in well under a
+second.
 """
 
 from numba import njit

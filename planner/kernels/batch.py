@@ -15,7 +15,7 @@ import math
 import numpy as np
 
 from . import kernel
-from .dynamics import Workspace, centroidal_map_into, rkmk4_step
+from .dynamics import centroidal_map_into, rkmk4_step, workspace
 from .geometry import clearance_distances, forward_kinematics_into
 from .linalg import lu_solve
 from .step import F_CLEAR, hybrid_step
@@ -86,7 +86,7 @@ def run_steps(
     """
     parent, kind, idx_q, idx_v, axis, R_pj, p_pj, support, mass, com, inertia = joints
     nj, nv = support.shape
-    W = Workspace(nj, nv)
+    W = workspace(nj, nv)
     R_w, p_w, theta, S = W[0], W[1], W[2], W[3]
     A = np.empty((6, nv))
     q = q0.copy()

@@ -232,7 +232,7 @@ def centroidal_map(q, parent, kind, idx_q, idx_v, axis, R_pj, p_pj, support, mas
     """(6, nv) centroidal momentum map ``A_G(q)`` (linear; angular about the CoM)."""
     nj, nv = support.shape
     A = np.empty((6, nv))
-    W = Workspace(nj, nv)
+    W = workspace(nj, nv)
     centroidal_map_into(
         q, parent, kind, idx_q, idx_v, axis, R_pj, p_pj, support, mass, com, inertia, A, W
     )
@@ -240,7 +240,7 @@ def centroidal_map(q, parent, kind, idx_q, idx_v, axis, R_pj, p_pj, support, mas
 
 
 @kernel
-def Workspace(nj: int, nv: int):  # noqa: N802 (a constructor-like helper)
+def workspace(nj: int, nv: int):
     """Scratch arrays for one step: joint poses, twists, CoMs and 3×3 temporaries."""
     return (
         np.empty((nj, 3, 3)),
@@ -320,7 +320,7 @@ def rkmk4_step(
     """RKMK4 step of the free-floating state under a held joint velocity (see Simulator)."""
     nj, nv = support.shape
     n = nv - 6
-    W = Workspace(nj, nv)
+    W = workspace(nj, nv)
     M = W[5]
     ks = np.zeros((4, nv))
     u = np.zeros(nv)
