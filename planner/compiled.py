@@ -1,10 +1,12 @@
 """The compiled path of :meth:`Planner.step` for the hybrid solvers.
 
 Per step: pinocchio's centroidal map and joint Jacobians (C++), one compiled call for
-forward kinematics and the clearance broad phase, coal's exact distance for the pairs
-that may be inside their buffer only, and one compiled call for the rest of the law
-(:mod:`planner.kernels.step`). The static tables it needs (joint axes and placements,
-supports, collision proxies) are extracted once here.
+forward kinematics and the clearance distances (broad phase, then closed forms and GJK
+for the pairs that may be inside their buffer), coal only for the pairs those cannot
+take (overlaps, meshes; every non-sphere pair with ``use_gjk=False``), and one
+compiled call for the rest of the law (:mod:`planner.kernels.step`). The static
+tables it needs (joint axes and placements, supports, inertias, collision proxies) are
+extracted once here.
 """
 
 from __future__ import annotations
