@@ -1,15 +1,14 @@
 """Headless scenario runs in compiled batches: the ControlLoop's steps, without Python per step.
 
-For the compiled solvers (``hybrid``, ``hybrid-uncompensated``) ``simulate`` runs the
-scenario here. The step law is the same code as the loop's (the compiled planner
-step, then the RKMK4 simulator step, then the momentum residual), only many steps go
-into one compiled call (:func:`~space_teleop.planner.kernels.batch.run_steps`). The
-ordering matches :class:`~.loop.ControlLoop` tick for tick: a joint-range change
-scheduled at step ``k`` applies before step ``k``; the targets of step ``k`` are the
-scenario program at ``t = k·dt``. Steps run through the Python path (timed for the
-summary) are: every ``SAMPLE_EVERY``-th step, and any step where a non-sphere pair is
-inside its clearance buffer (coal computes that distance). ``tests/test_batch.py``
-checks that the trace equals the ControlLoop's.
+``simulate`` runs scenarios here by default (every solver has a compiled path). The
+step law is the same code as the loop's (the compiled planner step, then the RKMK4
+simulator step, then the momentum residual), only many steps go into one compiled
+call (:func:`~space_teleop.planner.kernels.batch.run_steps`). The ordering matches
+:class:`~.loop.ControlLoop` tick for tick: a joint-range change scheduled at step
+``k`` applies before step ``k``; the targets of step ``k`` are the scenario program at
+``t = k·dt``. Steps run through the Python path (timed for the summary) are: every
+``SAMPLE_EVERY``-th step, and any step where a pair needs coal (overlapping shapes or
+meshes). ``tests/test_batch.py`` checks that the trace equals the ControlLoop's.
 """
 
 from __future__ import annotations
@@ -20,7 +19,7 @@ from typing import Any
 
 import numpy as np
 
-from space_teleop.planner.compiled import COMPILED_SOLVERS, momentum_residual
+from space_teleop.planner.compiled import COMPILED_SOLVERS, LAW_CODE, momentum_residual
 from space_teleop.planner.kernels.batch import run_steps
 from space_teleop.planner.model import RobotModel
 from space_teleop.planner.planner import ROTATION_TOL, Planner, validate_targets
@@ -139,7 +138,7 @@ def run_scenario_batch(
                     table.p[chunk0:], table.R_base[chunk0:], table.omega[chunk0:],
                     table.v[chunk0:], base.R_world_ee, base.obstacle_center,
                     float(base.obstacle_radius), planner.h0, planner.lower, planner.upper,
-                    step.values, step.flags, solver == "hybrid", dt, step.threshold, step.gjk_guess,
+                    step.values, step.flags, LAW_CODE[solver], dt, step.threshold, step.gjk_guess,
                     buf_q, buf_dq, buf_att, buf_ee, buf_act, buf_flags, buf_mom,
                     joints, step.forward_static[6:], step.step_static,
                 )  # fmt: skip

@@ -3,9 +3,9 @@
 Two engines run the same steps. ``loop`` goes through :class:`~.loop.ControlLoop`
 (``run_steps(1)`` per control step, the code the server runs in real time): the
 scenario's target program is the loop's motion, its joint-range changes are loop
-commands applied at their times. ``batch`` (:mod:`.batch`, the default for the
-compiled hybrid solvers) runs the same sequence in compiled batches, with a trace
-equal to the loop's (tests/test_batch.py).
+commands applied at their times. ``batch`` (:mod:`.batch`, the default) runs the
+same sequence in compiled batches, with a trace equal to the loop's
+(tests/test_batch.py).
 Outputs are written into a temporary directory next to ``--out`` and renamed into
 place at the end, so a failed or interrupted run never leaves a directory that looks
 complete.
@@ -129,7 +129,7 @@ def run_scenario(
 
     ``engine``: ``"loop"`` steps a :class:`~.loop.ControlLoop` (the server's code, one
     Python tick per step); ``"batch"`` runs the same steps in compiled batches
-    (:mod:`.batch`, compiled solvers only); ``"auto"`` picks batch when it can.
+    (:mod:`.batch`); ``"auto"`` picks batch for every solver with a compiled path (all).
     """
     if solver not in SOLVER_NAMES:
         raise AppError(f"unknown algorithm '{solver}' (known: {', '.join(SOLVER_NAMES)})")
@@ -353,7 +353,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         default="auto",
         choices=ENGINES,
         help="loop: the server's ControlLoop, one Python tick per step; batch: the same "
-        "steps in compiled batches (hybrid solvers); auto (default): batch when possible",
+        "steps in compiled batches; auto (default): batch",
     )
     parser.add_argument("--out", required=True, type=Path, help="output directory")
 
@@ -364,11 +364,6 @@ def run(args: argparse.Namespace) -> int:
         raise AppError(f"--duration must be > 0, got {args.duration}")
     if not args.rate > 0:
         raise AppError(f"--rate must be > 0, got {args.rate}")
-    if args.engine == "batch" and args.algorithm not in COMPILED_SOLVERS:
-        raise AppError(
-            f"--engine batch needs a compiled solver ({', '.join(COMPILED_SOLVERS)}), "
-            f"not '{args.algorithm}'"
-        )
     robot = load_robot(args.robot, args.ee_frame)
     tmp = prepare_out(args.out)
     try:

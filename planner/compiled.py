@@ -1,4 +1,4 @@
-"""The compiled path of :meth:`Planner.step` for the hybrid solvers.
+"""The compiled path of :meth:`Planner.step` (every solver).
 
 Per step: pinocchio's centroidal map and joint Jacobians (C++), one compiled call for
 forward kinematics and the clearance distances (broad phase, then closed forms and GJK
@@ -19,7 +19,7 @@ import pinocchio as pin
 
 from .constraints.clearance import Clearance
 from .kernels import geometry as kgeo
-from .kernels.step import FLAG_FIELDS, SETTING_FIELDS, hybrid_step
+from .kernels.step import FLAG_FIELDS, LAWS, SETTING_FIELDS, plan_step
 from .kinematics import RANK_TOL
 from .model import RobotModel
 from .types import PlannerSettings, Targets
@@ -204,8 +204,14 @@ def proxy_table(clearance: Clearance) -> ProxyTable:
     )
 
 
+def _c(x: object) -> np.ndarray:
+    """``x`` as a C-contiguous float64 array (no copy when it already is one): the
+    kernels are compiled for that layout; another would compile a second version."""
+    return np.ascontiguousarray(x, dtype=np.float64)
+
+
 class StepOutputs(NamedTuple):
-    """What one compiled step returns (see kernels.step.hybrid_step)."""
+    """What one compiled step returns (see kernels.step.plan_step)."""
 
     dtheta: np.ndarray
     omega_base_world: np.ndarray
@@ -222,7 +228,8 @@ class StepOutputs(NamedTuple):
 
 
 SHOULDER_JOINT = 2  # the arm's first joint: reach is measured from it
-COMPILED_SOLVERS = ("hybrid", "hybrid-uncompensated")  # solvers with a compiled path
+COMPILED_SOLVERS = LAWS  # every solver has a compiled path
+LAW_CODE = {name: code for code, name in enumerate(LAWS)}
 
 
 class CompiledStep:
@@ -294,18 +301,18 @@ class CompiledStep:
             witness[i, 6:9] = result.normal
 
     def step(
-        self, planner: Planner, q: np.ndarray, targets: Targets, dt: float, compensate: bool
+        self, planner: Planner, q: np.ndarray, targets: Targets, dt: float, law: int
     ) -> StepOutputs:
         """Read → kinematics → distances → solve: one planner step (no integration)."""
         s = planner.settings
         self.pack(s)
         model, data = self.robot.model, self.robot.data
-        q = np.ascontiguousarray(q, dtype=float)
+        q = _c(q)
         A_G = pin.computeCentroidalMap(model, data, q)
         pin.computeJointJacobians(model, data, q)  # also data.oMi, which coal reads
         R_w, p_w, theta, distance, witness, needs_exact, n_exact = kgeo.forward(
             q,
-            np.asarray(targets.obstacle_center, dtype=float),
+            _c(targets.obstacle_center),
             float(targets.obstacle_radius),
             self.threshold,
             self.gjk_guess,
@@ -313,7 +320,7 @@ class CompiledStep:
         )
         if n_exact and s.clearance_enabled:
             self.exact_distances(targets, distance, witness, needs_exact)
-        out = hybrid_step(
+        out = plan_step(
             A_G,
             data.J,
             R_w,
@@ -322,16 +329,16 @@ class CompiledStep:
             planner.h0,
             planner.lower,
             planner.upper,
-            np.asarray(targets.p_world_ee, dtype=float),
-            np.asarray(targets.R_world_ee, dtype=float),
-            np.asarray(targets.R_world_base, dtype=float),
-            np.asarray(targets.omega_ref_world, dtype=float),
-            np.asarray(targets.v_ref_world_ee, dtype=float),
+            _c(targets.p_world_ee),
+            _c(targets.R_world_ee),
+            _c(targets.R_world_base),
+            _c(targets.omega_ref_world),
+            _c(targets.v_ref_world_ee),
             distance,
             witness,
             self.values,
             self.flags,
-            compensate,
+            law,
             float(dt),
             *self.step_static,
         )

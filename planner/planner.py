@@ -13,7 +13,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from .compiled import COMPILED_SOLVERS, CompiledStep
+from .compiled import COMPILED_SOLVERS, LAW_CODE, CompiledStep
 from .constraints.clearance import Clearance
 from .constraints.constraint import Constraint, ConstraintContext, ConstraintRows
 from .constraints.joint_position import JointPositionLimit
@@ -94,7 +94,7 @@ def check_target_field(name: str, value: object) -> float | np.ndarray:
     if name not in TARGET_SHAPES:
         raise InvalidTarget(f"unknown target field '{name}'")
     try:
-        arr = np.array(value, dtype=float)
+        arr = np.array(value, dtype=float, order="C")  # C order: what the kernels take
     except (TypeError, ValueError):
         raise InvalidTarget(f"target '{name}' needs numbers, got {value!r}") from None
     shape = TARGET_SHAPES[name]
@@ -131,6 +131,8 @@ def targets_look_valid(targets: Targets) -> bool:
     for arr, shape in zip(arrays, _FAST_SHAPES, strict=True):
         if type(arr) is not np.ndarray or arr.dtype != np.float64 or arr.shape != shape:
             return False
+        if not arr.flags.c_contiguous:  # other layouts would compile another kernel
+            return False
     radius = targets.obstacle_radius
     if type(radius) is not float:
         return False
@@ -151,8 +153,8 @@ class Planner:
         compiled: bool = True,
         use_gjk: bool = True,
     ) -> None:
-        """``compiled``: run the hybrid solvers through :mod:`.compiled` (same law, tested
-        equal; False runs the numpy reference path for every solver). ``use_gjk``: the
+        """``compiled``: run the solvers through :mod:`.compiled` (same laws, tested
+        equal; False runs the numpy reference path). ``use_gjk``: the
         compiled path computes non-sphere pair distances itself (else coal, like the
         reference path)."""
         self.robot = robot
@@ -313,9 +315,9 @@ class Planner:
         )
 
     def _step_compiled(self, q: np.ndarray, targets: Targets, dt: float) -> StepResult:
-        """:meth:`step` through the compiled kernels (hybrid solvers, no override)."""
+        """:meth:`step` through the compiled kernels (no activation override)."""
         s = self.settings
-        out = self._compiled.step(self, q, targets, dt, compensate=s.solver == "hybrid")
+        out = self._compiled.step(self, q, targets, dt, LAW_CODE[s.solver])
         enabled = (s.joint_limits_enabled, s.clearance_enabled, s.velocity_limits_enabled)
         labels = self._compiled_labels.get(enabled)
         if labels is None:

@@ -48,8 +48,16 @@ def test_batch_with_every_and_schedule(space_robot):
     assert changed.size == 1  # the t = 14.5 s change is inside the run
 
 
-def test_batch_refuses_numpy_solvers(space_robot):
-    with pytest.raises(AppError, match="compiled solver"):
-        run_scenario(space_robot, load_scenario("circle"), "rns-strict", engine="batch")
+@pytest.mark.parametrize("solver", ["rns-strict", "chiaverini", "extended-ls", "ee-only"])
+def test_batch_equals_loop_for_the_baselines(space_robot, solver):
+    """The baselines too: 1 s of scenario 3 (constraints active), q to 1e-12."""
+    scenario = load_scenario("joint-limits")
+    loop = run_scenario(space_robot, scenario, solver, duration=1.0, engine="loop")
+    batch = run_scenario(space_robot, scenario, solver, duration=1.0, engine="batch")
+    np.testing.assert_allclose(batch.trace.q[:1000], loop.trace.q[:1000], rtol=0, atol=1e-12)
+    np.testing.assert_allclose(batch.trace.dq[:1000], loop.trace.dq[:1000], rtol=0, atol=1e-12)
+
+
+def test_unknown_engine_is_refused(space_robot):
     with pytest.raises(AppError, match="unknown engine"):
         run_scenario(space_robot, load_scenario("circle"), "hybrid", engine="warp")

@@ -13,7 +13,7 @@ from hypothesis.extra.numpy import arrays
 from space_teleop.planner.compiled import CompiledStep
 from space_teleop.planner.kernels import geometry as kgeo
 from space_teleop.planner.kernels import linalg
-from space_teleop.planner.planner import Planner
+from space_teleop.planner.planner import SOLVER_NAMES, Planner
 from space_teleop.planner.simulator import Simulator
 from space_teleop.planner.types import Targets
 
@@ -335,7 +335,7 @@ SETTING_CASES = {
 }
 
 
-@pytest.mark.parametrize("solver", ["hybrid", "hybrid-uncompensated"])
+@pytest.mark.parametrize("solver", SOLVER_NAMES)
 @pytest.mark.parametrize("case", list(SETTING_CASES))
 def test_compiled_step_equals_reference(robot, solver, case):
     """Compiled and numpy paths give the same step along a closed-loop run.
@@ -344,8 +344,11 @@ def test_compiled_step_equals_reference(robot, solver, case):
     coal in :func:`test_gjk_matches_coal`). 800 steps at 1 kHz toward a far target with
     a joint range narrowed past its angle and the obstacle at the end effector, so
     joint, speed and clearance rows switch on and the hard stage engages. θ̇ agrees to
-    1e-9 rad/s (both solve the same normal equations; the SVDs differ in method,
-    ~1e-13 here); every reported activation to 1e-9, and margins of active rows to 1e-9.
+    1e-9 rad/s, or 1e-9 relative where a law is unbounded (rns-strict without the hard
+    stage reaches 1 500 rad/s here), times κ(J_g P) for rns-strict's undamped inverse
+    (the six-joint robot passes σ_min(J_g P) = 4e-6): both solve the same equations, the
+    SVDs differ in method (~1e-13); every reported activation and the margins of active
+    rows to the same tolerance (speed rows are measured on the raw command).
     """
     compiled, reference = Planner(robot, use_gjk=False), Planner(robot, compiled=False)
     for p in (compiled, reference):
@@ -368,25 +371,38 @@ def test_compiled_step_equals_reference(robot, solver, case):
     for _ in range(800):
         a = compiled.step(q, targets, 1e-3)
         b = reference.step(q, targets, 1e-3)
-        np.testing.assert_allclose(a.dtheta, b.dtheta, rtol=0, atol=1e-9)
-        np.testing.assert_allclose(a.omega_base_world, b.omega_base_world, atol=1e-9)
+        tol = 1e-9 * _conditioning(reference, q, solver)
+        np.testing.assert_allclose(a.dtheta, b.dtheta, rtol=1e-9, atol=tol)
+        np.testing.assert_allclose(a.omega_base_world, b.omega_base_world, rtol=1e-9, atol=tol)
         np.testing.assert_allclose(a.attitude_error, b.attitude_error, atol=1e-12)
         np.testing.assert_allclose(a.ee_position_error, b.ee_position_error, atol=1e-12)
         assert a.constraints.names == b.constraints.names
-        np.testing.assert_allclose(a.constraints.activation, b.constraints.activation, atol=1e-9)
+        np.testing.assert_allclose(a.constraints.activation, b.constraints.activation, atol=tol)
         on = b.constraints.activation > 0
-        np.testing.assert_allclose(a.constraints.margin[on], b.constraints.margin[on], atol=1e-9)
+        np.testing.assert_allclose(a.constraints.margin[on], b.constraints.margin[on], atol=tol)
         assert a.hard_stage_engaged == b.hard_stage_engaged
         assert a.hard_stage_attitude_exact == b.hard_stage_attitude_exact
         assert a.ee_out_of_reach == b.ee_out_of_reach
-        assert a.attitude_residual == pytest.approx(b.attitude_residual, abs=1e-9)
+        assert a.attitude_residual == pytest.approx(b.attitude_residual, abs=tol)
         engaged += a.hard_stage_engaged
         active += int(on.sum())
         q = sim.step(q, b.dtheta, 1e-3)
     if case != "no-constraints":
         assert active > 0  # constraint rows were exercised
-    if case != "no-hard-stage":
-        assert engaged > 0  # and so was the hard stage
+    if case != "no-hard-stage" and solver.startswith("hybrid"):
+        assert engaged > 0  # and so was the hard stage (other laws may never need it)
+
+
+def _conditioning(planner: Planner, q: np.ndarray, solver: str) -> float:
+    """1, or for rns-strict (undamped ``(J_g P)⁺``) ``1 + κ(J_g P)``: round-off
+    differences between two SVDs are amplified by the condition number there."""
+    if solver != "rns-strict":
+        return 1.0
+    from space_teleop.planner.kinematics import compute_kinematics
+
+    kin = compute_kinematics(planner.robot, q, planner.h0)
+    sigma = np.linalg.svd(kin.J_g[:3] @ kin.P, compute_uv=False)
+    return 1.0 + float(sigma[0] / max(sigma[-1], 1e-300))
 
 
 def test_settings_changes_reach_the_compiled_path(space_robot):

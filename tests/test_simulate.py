@@ -202,7 +202,7 @@ def test_refuses_to_replace_a_foreign_directory(tmp_path: Path, capsys):
 
 
 def test_engines_from_the_command_line(tmp_path: Path, capsys):
-    """--engine loop and batch give the same trace; batch with a numpy solver is refused."""
+    """--engine loop and batch give the same trace."""
     args = ["simulate", "--scenario", "circle", "--duration", "0.3", "--no-recording"]
     traces = {}
     for engine in ("loop", "batch"):
@@ -213,7 +213,3 @@ def test_engines_from_the_command_line(tmp_path: Path, capsys):
     (cols_a, rows_a), (cols_b, rows_b) = traces["loop"], traces["batch"]
     assert cols_a == cols_b
     np.testing.assert_allclose(rows_b, rows_a, rtol=0, atol=1e-9)
-    bad = ["simulate", "--scenario", "circle", "--algorithm", "rns-strict", "--engine", "batch"]
-    assert main([*bad, "--out", str(tmp_path / "x")]) == 2
-    assert "--engine batch needs a compiled solver" in capsys.readouterr().err
-    assert not (tmp_path / "x").exists()

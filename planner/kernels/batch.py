@@ -18,7 +18,7 @@ from . import kernel
 from .dynamics import centroidal_map_into, rkmk4_step, workspace
 from .geometry import clearance_distances, forward_kinematics_into
 from .linalg import lu_solve
-from .step import F_CLEAR, hybrid_step
+from .step import F_CLEAR, plan_step
 
 
 @kernel
@@ -60,7 +60,7 @@ def run_steps(
     upper,
     settings,
     flags,
-    compensate,
+    law,
     dt,
     threshold,
     gjk_guess,
@@ -81,7 +81,7 @@ def run_steps(
 
     ``joints``: (parent, kind, idx_q, idx_v, axis, R_pj, p_pj, support, mass, com,
     inertia); ``shapes``: the clearance tables after the joint tables in
-    :func:`~.geometry.forward`; ``step_static``: :func:`~.step.hybrid_step`'s.
+    :func:`~.geometry.forward`; ``step_static``: :func:`~.step.plan_step`'s.
     ``out_flags[k]``: hard stage engaged, attitude exact, out of reach.
     """
     parent, kind, idx_q, idx_v, axis, R_pj, p_pj, support, mass, com, inertia = joints
@@ -101,7 +101,7 @@ def run_steps(
         centroidal_map_into(
             q, parent, kind, idx_q, idx_v, axis, R_pj, p_pj, support, mass, com, inertia, A, W
         )
-        out = hybrid_step(
+        out = plan_step(
             A,
             S,
             R_w,
@@ -119,7 +119,7 @@ def run_steps(
             witness,
             settings,
             flags,
-            compensate,
+            law,
             dt,
             *step_static,
         )

@@ -1,9 +1,10 @@
-"""The hybrid planner step, compiled: the same law as the numpy reference path.
+"""The planner step, compiled: the same laws as the numpy reference path.
 
 One call does, after pinocchio's centroidal map and joint Jacobians: the free-floating
 kinematics (``K``, ``J_b``, ``J_g``, ``P``), the attitude and end-effector commands,
-the joint-position and clearance rows with their activations, the hybrid solve, the
-joint-speed rows and re-solve, and the hard stage. Every formula is the one in
+the joint-position and clearance rows with their activations, the solve with the
+selected law (all six of planner.solvers), the joint-speed rows and re-solve, and the
+hard stage. Every formula is the one in
 :mod:`planner.kinematics`, :mod:`planner.tasks`, :mod:`planner.constraints`,
 :mod:`planner.solvers.hybrid` and :mod:`planner.hard_stage`, whose docstrings explain
 them; ``tests/test_kernels.py`` checks that both paths give the same command.
@@ -75,6 +76,11 @@ FLAG_FIELDS = (
     RETURN_FRACTION,
 ) = range(len(SETTING_FIELDS))
 F_ATT, F_EE, F_JOINT, F_SPEED, F_CLEAR, F_HARD = range(len(FLAG_FIELDS))
+
+# Control laws, one code each (planner.solvers); the first four are prioritised.
+LAWS = ("hybrid", "hybrid-uncompensated", "rns-strict", "chiaverini", "extended-ls", "ee-only")
+HYBRID, UNCOMPENSATED, RNS_STRICT, CHIAVERINI, EXTENDED_LS, EE_ONLY = range(len(LAWS))
+PINV_RCOND = 1e-12  # as planner.solvers.common.pinv_apply
 
 MAX_DEPTH = 10.0  # as planner.constraints.constraint.MAX_DEPTH
 FEASIBILITY_TOL = 1e-12  # as planner.hard_stage
@@ -175,9 +181,10 @@ def damped_apply(U, sigma, Vt, rhs, lambda2):
 
 
 @kernel
-def secondary_weights(P, J_ee, settings, att):
+def secondary_weights(P, J_ee, settings, att, penalty):
     """``(λ², μ)`` of the secondary least squares: damping floor plus the end-effector
-    rows' variable damping, and the reaction penalty faded with σ_k(J_g P)."""
+    rows' variable damping, and (``penalty``: the hybrid laws) the reaction penalty
+    faded with σ_k(J_g P)."""
     n = P.shape[0]
     m = J_ee.shape[0]
     lambda2 = settings[LAM_MIN] ** 2
@@ -186,7 +193,7 @@ def secondary_weights(P, J_ee, settings, att):
         lambda2 += variable_damping(s_ee[-1], settings[EPS_EE], settings[LAM_EE])
     mu = 0.0
     k = min(m, n - 3)
-    if settings[MU] > 0.0 and att and k > 0:
+    if penalty and settings[MU] > 0.0 and att and k > 0:
         sigma_k = singular_values(matmul(J_ee, P))[k - 1]
         mu = settings[MU] * min(1.0, sigma_k / settings[EPS_AS]) ** 2
     return lambda2, mu
@@ -227,6 +234,75 @@ def solve_hybrid(
     if not att:
         return dtheta_2
     return dtheta_1 + matvec(P, dtheta_2)
+
+
+@kernel
+def pinv_apply(U, sigma, Vt, rhs):
+    """Moore–Penrose ``J⁺ rhs`` from ``J``'s SVD, σ ≤ rcond·σ_max dropped (undamped)."""
+    y = tmatvec(U, rhs)
+    cut = PINV_RCOND * max(sigma[0], 1e-300)
+    for i in range(sigma.shape[0]):
+        y[i] = y[i] / sigma[i] if sigma[i] > cut else 0.0
+    return tmatvec(Vt, y)
+
+
+@kernel
+def _accumulate(H, g, J, r, w):
+    """``H += Jᵗ W J``, ``g += Jᵗ W r`` with row weights ``w``."""
+    n = H.shape[0]
+    for i in range(J.shape[0]):
+        for a in range(n):
+            ja = w[i] * J[i, a]
+            g[a] += ja * r[i]
+            for b in range(n):
+                H[a, b] += ja * J[i, b]
+
+
+@kernel
+def solve_law(
+    law, U, sigma, Vt, P, P_perp, J_att, rate_att, J_ee, rate_ee, J_c, rate_c, w_c,
+    settings, att, lambda2, mu,
+):  # fmt: skip
+    """θ̇ of control law ``law`` (planner.solvers), ``λ², μ`` from secondary_weights."""
+    n = P.shape[0]
+    m = J_ee.shape[0]
+    dtheta_1 = np.zeros(n)
+    if att and (law <= UNCOMPENSATED or law == CHIAVERINI):
+        # primary, strict: θ̇_1 = J_b^# (ω̃ − ω0), variable damping
+        lambda2_b = variable_damping(sigma[-1], settings[EPS_B], settings[LAM_B])
+        dtheta_1 = damped_apply(U, sigma, Vt, rate_att, lambda2_b)
+    if law <= UNCOMPENSATED:
+        return solve_hybrid(
+            dtheta_1, P, P_perp, J_ee, rate_ee, J_c, rate_c, w_c, lambda2, mu, att,
+            law == HYBRID,
+        )  # fmt: skip
+    if law == RNS_STRICT:  # J_b⁺ ω̃ + (J_g P)⁺ (ẋ* − J_g J_b⁺ ω̃), undamped
+        PP = P
+        if att:
+            dtheta_1 = pinv_apply(U, sigma, Vt, rate_att)
+        else:
+            PP = np.eye(n)
+        if m == 0:
+            return dtheta_1
+        U2, s2, V2 = svd_thin(matmul(J_ee, PP))
+        return dtheta_1 + pinv_apply(U2, s2, V2, rate_ee - matvec(J_ee, dtheta_1))
+    if law == CHIAVERINI:  # J_b⁺ ω̃ + P J_g^# ẋ*: the secondary alone, damped
+        if m == 0:
+            return dtheta_1
+        U2, s2, V2 = svd_thin(J_ee)
+        dtheta_2 = damped_apply(U2, s2, V2, rate_ee, lambda2)
+        return dtheta_1 + matvec(P, dtheta_2) if att else dtheta_2
+    # extended-ls (attitude rows too) and ee-only: one damped weighted least squares
+    H = np.zeros((n, n))
+    g = np.zeros(n)
+    if law == EXTENDED_LS and att:
+        _accumulate(H, g, J_att, rate_att, np.ones(J_att.shape[0]))
+    _accumulate(H, g, J_ee, rate_ee, np.ones(m))
+    _accumulate(H, g, J_c, rate_c, w_c)
+    for a in range(n):
+        H[a, a] += lambda2
+    x, ok = cholesky_solve(H, g)
+    return x if ok else np.full(n, np.nan)
 
 
 @kernel
@@ -329,7 +405,7 @@ def _stack(J_a, r_a, w_a, J_b, r_b, w_b):
 
 
 @kernel
-def hybrid_step(
+def plan_step(
     A_G,
     J_world,
     R_w,
@@ -347,7 +423,7 @@ def hybrid_step(
     witness,
     settings,
     flags,
-    compensate,
+    law,
     dt,
     support,
     ee_joint,
@@ -360,10 +436,10 @@ def hybrid_step(
     reach,
     rank_tol,
 ):
-    """One hybrid step. Returns ``(θ̇, ω_base, ω_cmd, ‖ω_base − ω_cmd‖, e_att, e_pos,
-    e_rot, margins, activations, hard stage engaged, attitude exact, out of reach)``;
-    margins and activations of the enabled kinds in the planner's report order (joint
-    position, clearance, joint speed).
+    """One step of control law ``law`` (``LAWS``). Returns ``(θ̇, ω_base, ω_cmd,
+    ‖ω_base − ω_cmd‖, e_att, e_pos, e_rot, margins, activations, hard stage engaged,
+    attitude exact, out of reach)``; margins and activations of the enabled kinds in
+    the planner's report order (joint position, clearance, joint speed).
 
     ``R_w, p_w, theta_joint`` come from :func:`~.geometry.forward` (per pinocchio joint:
     world, root, arm joints); ``distance`` (m,) pair distances (exact where a row may
@@ -376,7 +452,7 @@ def hybrid_step(
     p_ee = p_w[ee_joint] + matvec(R_w[ee_joint], p_joint_ee)
     s = settings
     n = theta.shape[0]
-    att = flags[F_ATT] != 0
+    att = flags[F_ATT] != 0 and law != EE_ONLY
     J_ee6 = frame_jacobian(J_world, support[ee_joint], p_ee)
     K, v_base0, J_b, omega0, J_g, xdot0, P, P_perp, U, sigma, Vt, ok = free_floating(
         A_G, J_ee6, R_world_base, h0, rank_tol
@@ -476,14 +552,11 @@ def hybrid_step(
             rate_c[r] = s[K_C] * (b - max(clear_margin[k], -MAX_DEPTH * b))
             w_c[r] = s[W_C] * clear_h[k]
             r += 1
-    dtheta_1 = np.zeros(n)
-    if att:  # primary, strict: θ̇_1 = J_b^# (ω̃ − ω0)
-        lambda2_b = variable_damping(sigma[-1], s[EPS_B], s[LAM_B])
-        dtheta_1 = damped_apply(U, sigma, Vt, rate_att, lambda2_b)
-    lambda2, mu = secondary_weights(P, J_task, s, att)
-    dtheta = solve_hybrid(
-        dtheta_1, P, P_perp, J_task, rate_ee, J_c, rate_c, w_c, lambda2, mu, att, compensate
-    )
+    lambda2, mu = secondary_weights(P, J_task, s, att, law <= UNCOMPENSATED)
+    dtheta = solve_law(
+        law, U, sigma, Vt, P, P_perp, J_b, rate_att, J_task, rate_ee, J_c, rate_c, w_c, s,
+        att, lambda2, mu,
+    )  # fmt: skip
     # Joint-speed rows on this step's own solution, then re-solve (JointVelocityLimit).
     speed_margin = v_max - np.abs(dtheta)
     speed_h = np.zeros(n)
@@ -507,20 +580,10 @@ def hybrid_step(
                     w_v[r] = s[W_C] * speed_h[i]
                     r += 1
             J_all, r_all, w_all = _stack(J_c, rate_c, w_c, J_v, rate_v, w_v)
-            dtheta = solve_hybrid(
-                dtheta_1,
-                P,
-                P_perp,
-                J_task,
-                rate_ee,
-                J_all,
-                r_all,
-                w_all,
-                lambda2,
-                mu,
-                att,
-                compensate,
-            )
+            dtheta = solve_law(
+                law, U, sigma, Vt, P, P_perp, J_b, rate_att, J_task, rate_ee, J_all, r_all,
+                w_all, s, att, lambda2, mu,
+            )  # fmt: skip
     finite = ok
     for i in range(n):
         if not math.isfinite(dtheta[i]):
@@ -530,7 +593,8 @@ def hybrid_step(
     engaged, exact = False, True
     if flags[F_HARD] != 0 and not admissible(dtheta, theta, lower, upper, v_max, dt):
         low, high = speed_box(theta, lower, upper, v_max, dt, s[RETURN_FRACTION])
-        dtheta, engaged, exact = enforce(dtheta, low, high, J_b, att)
+        keep = att and law <= CHIAVERINI  # prioritised laws keep J_b θ̇ exact
+        dtheta, engaged, exact = enforce(dtheta, low, high, J_b, keep)
     omega = matvec(J_b, dtheta) + omega0
     omega_cmd_world = rate_att + omega0
     e = omega - omega_cmd_world
