@@ -35,29 +35,35 @@ CHUNK = 2000  # steps per compiled call at most (bounds the per-chunk buffers)
 
 
 class TargetTable:
-    """The scenario program evaluated at every step (one vectorised call), as arrays."""
+    """The scenario program on the control grid, one chunk of steps at a time (one
+    vectorised call per chunk: memory stays bounded on long runs)."""
 
-    def __init__(self, program: TargetProgram, base: Targets, steps: int, dt: float) -> None:
-        self.base = base
-        times = np.arange(steps) * dt
-        self.p, self.R_base, self.v, self.omega = program.table(times, base)
+    def __init__(self, program: TargetProgram, base: Targets, dt: float) -> None:
+        self.program, self.base, self.dt = program, base, dt
+        self.k0 = 0
+
+    def load(self, k0: int, k1: int) -> None:
+        """Targets of steps ``k0 .. k1 − 1`` (rows 0 .. k1 − k0 − 1 of the arrays)."""
+        self.k0 = k0
+        times = np.arange(k0, k1) * self.dt
+        self.p, self.R_base, self.v, self.omega = self.program.table(times, self.base)
         if not (np.isfinite(self.p).all() and np.isfinite(self.v).all()):
             raise AppError("the scenario program produced a non-finite target")
         if not np.isfinite(self.omega).all() or not np.isfinite(self.R_base).all():
             raise AppError("the scenario program produced a non-finite target")
         gram = np.einsum("kji,kjl->kil", self.R_base, self.R_base) - np.eye(3)
-        if steps and (np.abs(gram).max() > ROTATION_TOL or np.linalg.det(self.R_base).min() < 0):
+        if k1 > k0 and (np.abs(gram).max() > ROTATION_TOL or np.linalg.det(self.R_base).min() < 0):
             raise AppError("the scenario program produced a base target that is not a rotation")
 
     def at(self, k: int) -> Targets:
-        """Step ``k``'s targets as a :class:`Targets` (fresh arrays)."""
-        b = self.base
+        """Step ``k``'s targets (``k`` in the loaded chunk) as a :class:`Targets`."""
+        b, i = self.base, k - self.k0
         return Targets(
-            p_world_ee=self.p[k].copy(),
+            p_world_ee=self.p[i].copy(),
             R_world_ee=b.R_world_ee.copy(),
-            R_world_base=self.R_base[k].copy(),
-            omega_ref_world=self.omega[k].copy(),
-            v_ref_world_ee=self.v[k].copy(),
+            R_world_base=self.R_base[i].copy(),
+            omega_ref_world=self.omega[i].copy(),
+            v_ref_world_ee=self.v[i].copy(),
             obstacle_center=b.obstacle_center.copy(),
             obstacle_radius=float(b.obstacle_radius),
         )
@@ -102,7 +108,7 @@ def run_scenario_batch(
 
         recorder = SceneRecorder(robot, base, fps=record_fps)
     wall0 = time.perf_counter()
-    table = TargetTable(scenario.motion(robot), base, steps, dt)
+    table = TargetTable(scenario.motion(robot), base, dt)
     step = planner.compiled
     assert step is not None  # Planner(compiled=True) is the default
     names, _ = planner.report_labels()
@@ -131,12 +137,13 @@ def run_scenario_batch(
                 stop = min(stop, schedule[next_change][0])
             sample = (k // SAMPLE_EVERY + 1) * SAMPLE_EVERY  # the next timed step
             chunk0 = k
+            table.load(chunk0, stop)
             if k % SAMPLE_EVERY != 0:
                 step.pack(settings)
                 n_run, q_new = run_steps(
                     q, 0, min(stop, sample) - chunk0,
-                    table.p[chunk0:], table.R_base[chunk0:], table.omega[chunk0:],
-                    table.v[chunk0:], base.R_world_ee, base.obstacle_center,
+                    table.p, table.R_base, table.omega,
+                    table.v, base.R_world_ee, base.obstacle_center,
                     float(base.obstacle_radius), planner.h0, planner.lower, planner.upper,
                     step.values, step.flags, LAW_CODE[solver], dt, step.threshold, step.gjk_guess,
                     buf_q, buf_dq, buf_att, buf_ee, buf_act, buf_flags, buf_mom,
@@ -148,7 +155,10 @@ def run_scenario_batch(
             if k < stop:  # a sampled step or one needing coal: the Python path, timed
                 targets = table.at(k)
                 t0 = time.perf_counter()
-                result = planner.step(q_new, targets, dt)
+                try:
+                    result = planner.step(q_new, targets, dt)
+                except Exception as exc:  # as the loop engine reports a planner failure
+                    raise AppError(f"step {k} (t = {k / rate:.3f} s): {exc}") from exc
                 step_times.append(time.perf_counter() - t0)
                 row = k - chunk0
                 buf_q[row] = q_new
@@ -215,7 +225,7 @@ def _record(
         ee_err=ee[rows],
         act_columns=act_columns,
         act=act[rows],
-        target=table.p[ks],
+        target=table.p[ks - table.k0],
         momentum=momentum[rows],
         lower=planner.lower,
         upper=planner.upper,

@@ -61,3 +61,27 @@ def test_batch_equals_loop_for_the_baselines(space_robot, solver):
 def test_unknown_engine_is_refused(space_robot):
     with pytest.raises(AppError, match="unknown engine"):
         run_scenario(space_robot, load_scenario("circle"), "hybrid", engine="warp")
+
+
+def test_planner_failure_is_one_clear_error(space_robot, monkeypatch):
+    """As with the loop engine, a planner exception ends the run with the step named."""
+    from space_teleop.app import batch
+
+    def broken(self, q, targets, dt, activation_override=None):
+        raise RuntimeError("singular normal equations")
+
+    monkeypatch.setattr(batch.Planner, "step", broken)
+    with pytest.raises(AppError, match=r"step 0 \(t = 0.000 s\): singular normal equations"):
+        run_scenario(space_robot, load_scenario("circle"), "hybrid", duration=0.2, engine="batch")
+
+
+def test_long_runs_load_targets_chunk_by_chunk(space_robot):
+    """A run longer than one chunk (CHUNK steps) gives the same trace as the loop."""
+    from space_teleop.app import batch
+
+    scenario = load_scenario("circle")
+    steps = batch.CHUNK + 700
+    loop = run_scenario(space_robot, scenario, "hybrid", duration=steps / 1000, engine="loop")
+    fast = run_scenario(space_robot, scenario, "hybrid", duration=steps / 1000, engine="batch")
+    np.testing.assert_array_equal(fast.trace.target[:steps], loop.trace.target[:steps])
+    np.testing.assert_allclose(fast.trace.q[:steps], loop.trace.q[:steps], rtol=0, atol=1e-12)
