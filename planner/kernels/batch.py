@@ -15,30 +15,23 @@ import math
 import numpy as np
 
 from . import kernel
-from .dynamics import centroidal_map_into, rkmk4_step, workspace
+from .dynamics import base_twist_from_map, centroidal_map_into, rkmk4_step, workspace
 from .geometry import clearance_distances, forward_kinematics_into
-from .linalg import lu_solve
 from .step import F_CLEAR, plan_step
 
 
 @kernel
-def momentum_residual(A: np.ndarray, q_dot_joint: np.ndarray, h0: np.ndarray) -> float:
-    """‖A_G v − h0‖ with the base twist that the momentum balance gives for θ̇."""
+def momentum_residual(A: np.ndarray, dtheta: np.ndarray, h0: np.ndarray) -> float:
+    """‖A_G v − h0‖ with ``v = (v_b, θ̇)``, ``v_b`` the base twist the balance gives θ̇."""
+    x = base_twist_from_map(A, dtheta, h0)
     nv = A.shape[1]
-    rhs = np.empty((6, 1))
-    for a in range(6):
-        acc = h0[a]
-        for k in range(nv - 6):
-            acc -= A[a, 6 + k] * q_dot_joint[k]
-        rhs[a, 0] = acc
-    x, _ = lu_solve(np.ascontiguousarray(A[:, :6]), rhs)
     r2 = 0.0
     for a in range(6):
         h = -h0[a]
         for k in range(6):
-            h += A[a, k] * x[k, 0]
+            h += A[a, k] * x[k]
         for k in range(nv - 6):
-            h += A[a, 6 + k] * q_dot_joint[k]
+            h += A[a, 6 + k] * dtheta[k]
         r2 += h * h
     return math.sqrt(r2)
 

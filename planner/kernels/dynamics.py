@@ -340,11 +340,7 @@ def rkmk4_step(
         centroidal_map_into(
             qs, parent, kind, idx_q, idx_v, axis, R_pj, p_pj, support, mass, com, inertia, A, W
         )
-        for a in range(6):
-            acc = h0[a]
-            for k in range(n):
-                acc -= A[a, 6 + k] * dtheta[k]
-            rhs[a, 0] = acc
+        momentum_rhs(A, dtheta, h0, rhs)
         if stage == 0:
             for a in range(6):
                 for b in range(6):
@@ -371,17 +367,28 @@ def rkmk4_step(
 
 
 @kernel
+def momentum_rhs(A: np.ndarray, dtheta: np.ndarray, h0: np.ndarray, out: np.ndarray) -> None:
+    """``out[:, 0] = h0 − A_θ θ̇``: what the base must carry, ``A_b v_b = h0 − A_θ θ̇``."""
+    for a in range(6):
+        acc = h0[a]
+        for k in range(A.shape[1] - 6):
+            acc -= A[a, 6 + k] * dtheta[k]
+        out[a, 0] = acc
+
+
+@kernel
+def base_twist_from_map(A: np.ndarray, dtheta: np.ndarray, h0: np.ndarray) -> np.ndarray:
+    """(6,) base twist (base frame) keeping the momentum at ``h0``, given ``A_G``."""
+    rhs = np.empty((6, 1))
+    momentum_rhs(A, dtheta, h0, rhs)
+    x, _ = lu_solve(np.ascontiguousarray(A[:, :6]), rhs)
+    return x[:, 0].copy()
+
+
+@kernel
 def base_twist(
     q, dtheta, h0, parent, kind, idx_q, idx_v, axis, R_pj, p_pj, support, mass, com, inertia
 ):
     """(6,) base twist (base frame) keeping the momentum at ``h0``: ``A_b⁻¹ (h0 − A_θ θ̇)``."""
-    nv = support.shape[1]
     A = centroidal_map(q, parent, kind, idx_q, idx_v, axis, R_pj, p_pj, support, mass, com, inertia)
-    rhs = np.empty((6, 1))
-    for a in range(6):
-        acc = h0[a]
-        for k in range(nv - 6):
-            acc -= A[a, 6 + k] * dtheta[k]
-        rhs[a, 0] = acc
-    x, _ = lu_solve(np.ascontiguousarray(A[:, :6]), rhs)
-    return x[:, 0].copy()
+    return base_twist_from_map(A, dtheta, h0)
