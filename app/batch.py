@@ -19,7 +19,7 @@ from typing import Any
 
 import numpy as np
 
-from space_teleop.planner.compiled import COMPILED_SOLVERS, LAW_CODE, momentum_residual
+from space_teleop.planner.compiled import LAW_CODE, momentum_residual
 from space_teleop.planner.kernels.batch import run_steps
 from space_teleop.planner.model import RobotModel
 from space_teleop.planner.planner import ROTATION_TOL, Planner, validate_targets
@@ -83,8 +83,8 @@ def run_scenario_batch(
     trace_names: tuple[str, ...],
 ) -> tuple[TraceRecorder, list[float], float, Any]:
     """``(trace, planner step times [s], wall time [s], recorder)`` of one scenario run."""
-    if solver not in COMPILED_SOLVERS:
-        raise AppError(f"batch runs need a compiled solver, not '{solver}'")
+    if solver not in LAW_CODE:
+        raise AppError(f"unknown algorithm '{solver}'")
     dt = 1.0 / rate
     steps = int(round(duration * rate))
     settings = scenario.planner_settings(solver)

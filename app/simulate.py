@@ -26,7 +26,6 @@ from typing import Any
 
 import numpy as np
 
-from space_teleop.planner.compiled import COMPILED_SOLVERS
 from space_teleop.planner.model import RobotModel, default_robot, from_urdf
 from space_teleop.planner.planner import SOLVER_NAMES, Planner
 from space_teleop.planner.types import PlannerSettings, Targets
@@ -129,7 +128,7 @@ def run_scenario(
 
     ``engine``: ``"loop"`` steps a :class:`~.loop.ControlLoop` (the server's code, one
     Python tick per step); ``"batch"`` runs the same steps in compiled batches
-    (:mod:`.batch`); ``"auto"`` picks batch for every solver with a compiled path (all).
+    (:mod:`.batch`); ``"auto"`` is batch.
     """
     if solver not in SOLVER_NAMES:
         raise AppError(f"unknown algorithm '{solver}' (known: {', '.join(SOLVER_NAMES)})")
@@ -139,7 +138,7 @@ def run_scenario(
     prepare_kernels()
     if engine not in ENGINES:
         raise AppError(f"unknown engine '{engine}' (known: {', '.join(ENGINES)})")
-    if engine == "batch" or (engine == "auto" and solver in COMPILED_SOLVERS):
+    if engine in ("auto", "batch"):  # every solver has a compiled path
         return _run_batch(
             robot, scenario, solver, rate, duration, every, record_fps, progress, on_step
         )
