@@ -29,9 +29,16 @@ import pinocchio as pin
 
 from space_teleop.planner.errors import InvalidJointRange, InvalidTarget, SpaceTeleopError
 from space_teleop.planner.model import RobotModel
-from space_teleop.planner.planner import check_target_field, validate_targets
+from space_teleop.planner.planner import validate_targets
 from space_teleop.planner.simulator import Simulator
-from space_teleop.planner.types import PlannerSettings, StepResult, Targets
+from space_teleop.planner.types import (
+    PlannerSettings,
+    StepResult,
+    Targets,
+    check_setting,
+    check_target_field,
+    setting_fields,
+)
 
 from .errors import AppError, LoopError
 
@@ -40,32 +47,10 @@ log = logging.getLogger(__name__)
 RING = 4096  # samples kept for the timing statistics
 MAX_RATE = 10_000.0  # [Hz] highest loop rate accepted
 
-# Accepted values of the numeric PlannerSettings fields: (lowest, highest, lowest allowed?).
-# Gains and weights may be 0 (switches a term off) but not negative; buffers and the
-# damping/singularity thresholds divide, so they must be > 0. The upper ends are sane
-# maxima (10–100× the defaults), not physics: beyond them a typo, not a setting.
+# Accepted values of the numeric PlannerSettings fields: (lowest, highest, lowest allowed?),
+# derived from the settings' own metadata (planner.types).
 SETTING_RANGES: dict[str, tuple[float, float, bool]] = {
-    "attitude_gain": (0.0, 100.0, True),  # [1/s]
-    "attitude_max_rate": (0.0, 10.0, True),  # [rad/s]
-    "ee_gain": (0.0, 100.0, True),  # [1/s]
-    "ee_max_speed": (0.0, 10.0, True),  # [m/s]
-    "ee_orientation_weight": (0.0, 1000.0, True),
-    "ee_orientation_gain": (0.0, 100.0, True),  # [1/s]
-    "ee_max_angular_speed": (0.0, 10.0, True),  # [rad/s]
-    "constraint_weight": (0.0, 10_000.0, True),
-    "constraint_gain": (0.0, 100.0, True),  # [1/s]
-    "joint_limit_buffer": (0.0, 1.0, False),  # [rad] or [m]
-    "velocity_limit_buffer": (0.0, 1.0, False),  # fraction of the speed limit
-    "clearance_min": (0.0, 1.0, True),  # [m]
-    "clearance_buffer": (0.0, 1.0, False),  # [m]
-    "damping_epsilon": (0.0, 10.0, False),
-    "damping_max": (0.0, 1.0, True),
-    "damping_epsilon_ee": (0.0, 10.0, False),
-    "damping_max_ee": (0.0, 1.0, True),
-    "reaction_penalty": (0.0, 100.0, True),
-    "as_epsilon": (0.0, 10.0, False),
-    "damping_min": (0.0, 1.0, True),
-    "return_speed_fraction": (0.0, 1.0, False),
+    name: (info.lo, info.hi, info.lo_inclusive) for name, info in setting_fields().items()
 }
 
 
@@ -184,34 +169,10 @@ class _Commands:
     reset: bool = False
 
 
-_SETTING_TYPES = {f.name: f.type for f in dataclasses.fields(PlannerSettings)}
-
-
 def _check_targets(targets: Targets) -> Targets:
     """A validated copy of ``targets`` (:class:`InvalidTarget` naming a bad field)."""
     validate_targets(targets)
     return targets.copy()
-
-
-def check_setting(name: str, value: Any) -> Any:
-    """The validated value of PlannerSettings field ``name`` (raises :class:`AppError`
-    naming the field and its accepted range)."""
-    if name not in _SETTING_TYPES or name == "solver":
-        raise AppError(f"unknown planner setting '{name}'")
-    if _SETTING_TYPES[name] in ("bool", bool):
-        if not isinstance(value, bool | np.bool_ | int) or value not in (0, 1):
-            raise AppError(f"setting '{name}' needs true or false, got {value!r}")
-        return bool(value)
-    try:
-        number = float(value)
-    except (TypeError, ValueError):
-        raise AppError(f"setting '{name}' needs a number, got {value!r}") from None
-    lo, hi, lo_ok = SETTING_RANGES.get(name, (0.0, np.inf, True))
-    inside = (number >= lo if lo_ok else number > lo) and number <= hi
-    if not (np.isfinite(number) and inside):
-        bracket = "[" if lo_ok else "("
-        raise AppError(f"setting '{name}' must be in {bracket}{lo:g}, {hi:g}], got {value!r}")
-    return number
 
 
 class ControlLoop:
@@ -343,7 +304,7 @@ class ControlLoop:
     def update_settings(self, **changes: Any) -> None:
         """Change planner settings fields at the next tick.
 
-        Unknown names and values outside :data:`SETTING_RANGES` raise :class:`AppError`
+        Unknown names and values outside :data:`SETTING_RANGES` raise :class:`InvalidSetting`
         naming the field; nothing of a rejected call is applied (the last valid values
         stay).
         """

@@ -62,12 +62,11 @@ from typing import Any
 
 import numpy as np
 
-from space_teleop.planner.errors import SpaceTeleopError
+from space_teleop.planner.errors import InvalidSetting, SpaceTeleopError
 from space_teleop.planner.model import RobotModel
-from space_teleop.planner.types import PlannerSettings, Targets
+from space_teleop.planner.types import PlannerSettings, Targets, check_setting
 
 from .errors import AppError, check_regular_file
-from .loop import check_setting
 
 SCENARIO_DIR = Path(__file__).parent / "scenarios"
 
@@ -320,7 +319,7 @@ def parse_scenario(raw: Any, source: str = "<scenario>") -> Scenario:
             settings[key] = c.number(value, f"settings.{key}", min_=0.0)
             try:
                 check_setting(key, settings[key])
-            except AppError as exc:
+            except InvalidSetting as exc:
                 raise c.fail(f"settings.{key}", str(exc)) from None
 
     init = raw.get("initial_joints_deg")

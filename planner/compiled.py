@@ -225,6 +225,9 @@ class StepOutputs(NamedTuple):
     hard_stage_engaged: bool
     hard_stage_attitude_exact: bool
     ee_out_of_reach: bool
+    p_world_ee: np.ndarray  # (3,) [m]
+    R_world_ee: np.ndarray  # (3, 3)
+    p_world_joints: np.ndarray  # (n, 3) arm joint origins [m]
 
 
 SHOULDER_JOINT = 2  # the arm's first joint: reach is measured from it
@@ -342,7 +345,13 @@ class CompiledStep:
             float(dt),
             *self.step_static,
         )
-        return StepOutputs._make(out)
+        R_j, p_j = R_w[self.ee_joint], p_w[self.ee_joint]
+        return StepOutputs(
+            *out,
+            p_j + R_j @ self.p_joint_ee,
+            R_j @ self.R_joint_ee,
+            p_w[2:].copy(),
+        )
 
 
 def momentum_residual(sim: Simulator, q: np.ndarray, dtheta: np.ndarray) -> float:

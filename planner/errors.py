@@ -55,6 +55,10 @@ class InvalidTarget(SpaceTeleopError, ValueError):
     """A target pose contains NaN/inf or is otherwise unusable."""
 
 
+class InvalidSetting(SpaceTeleopError, ValueError):
+    """A planner setting is unknown, of the wrong type or outside its accepted range."""
+
+
 class UnknownSolver(SpaceTeleopError, KeyError):
     """No solver is registered under the requested name."""
 

@@ -18,7 +18,7 @@ from .constraints.clearance import Clearance
 from .constraints.constraint import Constraint, ConstraintContext, ConstraintRows
 from .constraints.joint_position import JointPositionLimit
 from .constraints.joint_velocity import JointVelocityLimit
-from .errors import InvalidJointRange, InvalidTarget
+from .errors import InvalidJointRange
 from .hard_stage import admissible, enforce, speed_box
 from .kernels.step import targets_valid
 from .kinematics import FreeFloatingKinematics, compute_kinematics, thin_svd
@@ -27,7 +27,14 @@ from .solvers import PRIORITISED, SOLVER_NAMES, Problem, get_solver
 from .tasks.attitude import BaseAttitudeTask
 from .tasks.end_effector import EndEffectorTask
 from .tasks.task import TaskContext
-from .types import ConstraintReport, PlannerSettings, StepResult, Targets
+from .types import (
+    ROTATION_TOL,
+    ConstraintReport,
+    PlannerSettings,
+    StepResult,
+    Targets,
+)
+from .types import validate_targets as _validate_targets
 
 __all__ = ["SOLVER_NAMES", "Planner", "TeachingInfo"]
 
@@ -66,55 +73,10 @@ def _norm(x: np.ndarray) -> float:
     return math.sqrt(float(x @ x))
 
 
-ROTATION_TOL = 1e-6  # |RᵗR − I| accepted for a rotation target
-TARGET_SHAPES: dict[str, tuple[int, ...]] = {
-    "p_world_ee": (3,),
-    "R_world_ee": (3, 3),
-    "R_world_base": (3, 3),
-    "omega_ref_world": (3,),
-    "v_ref_world_ee": (3,),
-    "obstacle_center": (3,),
-}
-
-
-def check_target_field(name: str, value: object) -> float | np.ndarray:
-    """The validated value of one :class:`Targets` field; :class:`InvalidTarget` otherwise.
-
-    Arrays must have the field's shape and be finite; rotations must be rotation
-    matrices; the obstacle radius a finite number ≥ 0 (0: a point obstacle).
-    """
-    if name == "obstacle_radius":
-        try:
-            radius = float(value)  # type: ignore[arg-type]
-        except (TypeError, ValueError):
-            raise InvalidTarget(f"obstacle radius needs a number, got {value!r}") from None
-        if not (np.isfinite(radius) and radius >= 0.0):
-            raise InvalidTarget(f"obstacle radius must be finite and ≥ 0, got {value!r}")
-        return radius
-    if name not in TARGET_SHAPES:
-        raise InvalidTarget(f"unknown target field '{name}'")
-    try:
-        arr = np.array(value, dtype=float, order="C")  # C order: what the kernels take
-    except (TypeError, ValueError):
-        raise InvalidTarget(f"target '{name}' needs numbers, got {value!r}") from None
-    shape = TARGET_SHAPES[name]
-    if arr.shape != shape:
-        raise InvalidTarget(f"target '{name}' must have shape {shape}, got {arr.shape}")
-    if not np.all(np.isfinite(arr)):
-        raise InvalidTarget(f"target '{name}' contains NaN or inf")
-    if name.startswith("R_") and (
-        np.abs(arr.T @ arr - np.eye(3)).max() > ROTATION_TOL or np.linalg.det(arr) < 0.0
-    ):
-        raise InvalidTarget(f"target '{name}' is not a rotation matrix")
-    return arr
-
-
 def validate_targets(targets: Targets) -> None:
     """Raise :class:`InvalidTarget` naming the first malformed field of ``targets``."""
-    if targets_look_valid(targets):
-        return
-    for name in (*TARGET_SHAPES, "obstacle_radius"):
-        check_target_field(name, getattr(targets, name))
+    if not targets_look_valid(targets):
+        _validate_targets(targets)
 
 
 def targets_look_valid(targets: Targets) -> bool:
@@ -312,6 +274,9 @@ class Planner:
             hard_stage_engaged=engaged,
             hard_stage_attitude_exact=exact,
             solver=s.solver,
+            p_world_ee=kin.T_world_ee.translation.copy(),
+            R_world_ee=kin.T_world_ee.rotation.copy(),
+            p_world_joints=np.array([robot.data.oMi[j].translation for j in range(2, n + 2)]),
         )
 
     def _step_compiled(self, q: np.ndarray, targets: Targets, dt: float) -> StepResult:
@@ -341,6 +306,9 @@ class Planner:
             hard_stage_engaged=out.hard_stage_engaged,
             hard_stage_attitude_exact=out.hard_stage_attitude_exact,
             solver=s.solver,
+            p_world_ee=out.p_world_ee,
+            R_world_ee=out.R_world_ee,
+            p_world_joints=out.p_world_joints,
         )
 
     @property

@@ -1,15 +1,25 @@
 """The planner's inputs and outputs: targets, settings and the per-step result.
 
 One :class:`StepResult` is what the planner returns and what the GUI, the trace
-writer and the tests all read; nothing recomputes it.
+writer and the tests all read; nothing recomputes it. The validators of the inputs
+live here, next to the types they check: the planner, the loop, the GUI and the
+scenario loader all call them (:func:`check_target_field`, :func:`validate_targets`,
+:func:`check_setting`).
 """
 
 from __future__ import annotations
 
+import dataclasses
+import math
 from dataclasses import dataclass, field
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 import numpy as np
+
+from .errors import InvalidSetting, InvalidTarget
+
+ROTATION_TOL = 1e-6  # |RᵗR − I| accepted for a rotation target
+MAX_TARGET_DISTANCE = 100.0  # [m] from the world origin: farther is a typo, not a target
 
 
 @dataclass
@@ -36,38 +46,136 @@ class Targets:
         )
 
 
+TARGET_SHAPES: dict[str, tuple[int, ...]] = {
+    "p_world_ee": (3,),
+    "R_world_ee": (3, 3),
+    "R_world_base": (3, 3),
+    "omega_ref_world": (3,),
+    "v_ref_world_ee": (3,),
+    "obstacle_center": (3,),
+}
+_POSITIONS = ("p_world_ee", "obstacle_center")
+
+
+def check_target_field(name: str, value: object) -> float | np.ndarray:
+    """The validated value of one :class:`Targets` field; :class:`InvalidTarget` otherwise.
+
+    Arrays must have the field's shape and be finite; positions within
+    :data:`MAX_TARGET_DISTANCE` of the origin; rotations must be rotation matrices; the
+    obstacle radius a finite number in [0, 10] m (0: a point obstacle). The result is a
+    fresh C-contiguous float64 array (what the kernels take).
+    """
+    if name == "obstacle_radius":
+        try:
+            radius = float(value)  # type: ignore[arg-type]
+        except (TypeError, ValueError):
+            raise InvalidTarget(f"obstacle radius needs a number, got {_snippet(value)}") from None
+        if not (math.isfinite(radius) and 0.0 <= radius <= 10.0):
+            raise InvalidTarget(f"obstacle radius must be in [0, 10] m, got {_snippet(value)}")
+        return radius
+    if name not in TARGET_SHAPES:
+        raise InvalidTarget(f"unknown target field '{_snippet(name)}'")
+    try:
+        arr = np.array(value, dtype=float, order="C")
+    except (TypeError, ValueError):
+        raise InvalidTarget(f"target '{name}' needs numbers, got {_snippet(value)}") from None
+    shape = TARGET_SHAPES[name]
+    if arr.shape != shape:
+        raise InvalidTarget(f"target '{name}' must have shape {shape}, got {arr.shape}")
+    if not np.all(np.isfinite(arr)):
+        raise InvalidTarget(f"target '{name}' contains NaN or inf")
+    if name in _POSITIONS and float(np.linalg.norm(arr)) > MAX_TARGET_DISTANCE:
+        raise InvalidTarget(
+            f"target '{name}' is {np.linalg.norm(arr):.4g} m from the origin "
+            f"(at most {MAX_TARGET_DISTANCE:g} m)"
+        )
+    if name.startswith("R_") and (
+        np.abs(arr.T @ arr - np.eye(3)).max() > ROTATION_TOL or np.linalg.det(arr) < 0.0
+    ):
+        raise InvalidTarget(f"target '{name}' is not a rotation matrix")
+    return arr
+
+
+def validate_targets(targets: Targets) -> Targets:
+    """A validated copy of ``targets``; :class:`InvalidTarget` names the first bad field."""
+    checked = {f.name: check_target_field(f.name, getattr(targets, f.name)) for f in _TARGET_FIELDS}
+    return Targets(**checked)
+
+
+_TARGET_FIELDS = dataclasses.fields(Targets)
+
+
+def _snippet(value: object, limit: int = 60) -> str:
+    """``repr(value)`` cut to ``limit`` characters: nothing a client sends is echoed whole."""
+    text = repr(value)
+    return text if len(text) <= limit else text[: limit - 1] + "…"
+
+
+def setting(default: Any, lo: float, hi: float, unit: str, help: str, *, lo_open: bool = False):
+    """A numeric :class:`PlannerSettings` field with its accepted range ``[lo, hi]``
+    (``(lo, hi]`` when ``lo_open``), unit and one-line help."""
+    meta = {"range": (float(lo), float(hi), not lo_open), "unit": unit, "help": help}
+    return field(default=default, metadata=meta)
+
+
+def switch(default: bool, help: str):
+    """A boolean :class:`PlannerSettings` field."""
+    return field(default=default, metadata={"help": help})
+
+
 @dataclass
 class PlannerSettings:
-    """Gains, weights and switches. Units in brackets; all values are ours (method §5)."""
+    """Gains, weights and switches; every value is ours (the paper gives none).
+
+    Each numeric field carries its accepted range, unit and help in its metadata
+    (:func:`setting_fields`), so the GUI, the scenario loader and :func:`check_setting`
+    read one definition. Gains and weights may be 0 (a term switched off); buffers and
+    thresholds divide, so they must be > 0. Upper ends are sane maxima (10–100× the
+    defaults), not physics.
+    """
 
     solver: str = "hybrid"
-    attitude_gain: float = 2.0  # K_b [1/s]
-    attitude_max_rate: float = 0.05  # ‖ω̃‖ cap [rad/s]
-    attitude_enabled: bool = True  # off: the base is left to drift (ee-only scenarios)
-    ee_gain: float = 1.5  # K_e [1/s]
-    ee_max_speed: float = 0.10  # ‖ẋ*‖ cap [m/s]
-    ee_orientation_weight: float = 0.0  # 0: position-only task; > 0 weights orientation
-    ee_orientation_gain: float = 1.0  # [1/s]
-    ee_max_angular_speed: float = 0.2  # [rad/s]
-    ee_enabled: bool = True
-    constraint_weight: float = 10.0  # w_c relative to the end-effector rows
-    constraint_gain: float = 2.0  # k_c [1/s]
-    joint_limit_buffer: float = 0.15  # [rad] (or [m] for prismatic joints)
-    velocity_limit_buffer: float = 0.2  # fraction of the speed limit
-    clearance_min: float = 0.05  # [m] distance at which a clearance row is fully active
-    clearance_buffer: float = 0.20  # [m]
-    joint_limits_enabled: bool = True
-    velocity_limits_enabled: bool = True
-    clearance_enabled: bool = True
-    damping_epsilon: float = 0.02  # σ below which damping starts (ratio units of J_b)
-    damping_max: float = 0.02  # λ_max
-    damping_epsilon_ee: float = 0.05  # for J_g [m]
-    damping_max_ee: float = 0.05
-    reaction_penalty: float = 0.3  # μ: hybrid's secondary penalises μ‖(I − P) θ̇‖² [ours]
-    as_epsilon: float = 0.1  # σ_k(J_g P) below which μ fades out (algorithmic singularity)
-    damping_min: float = 0.02  # λ floor of the secondary least squares: prices speed [ours]
-    hard_stage: bool = True  # final stage enforcing bounds and speed limits
-    return_speed_fraction: float = 0.5  # a joint outside its range returns at this × v_max
+    attitude_gain: float = setting(2.0, 0, 100, "1/s", "K_b: attitude error feedback")
+    attitude_max_rate: float = setting(0.05, 0, 10, "rad/s", "cap on the commanded ‖ω̃‖")
+    attitude_enabled: bool = switch(True, "off: the base is left to drift (ee-only scenarios)")
+    ee_gain: float = setting(1.5, 0, 100, "1/s", "K_e: end-effector position feedback")
+    ee_max_speed: float = setting(0.10, 0, 10, "m/s", "cap on the commanded ‖ẋ*‖")
+    ee_orientation_weight: float = setting(
+        0.0, 0, 1000, "", "0: position-only task; > 0 weights the orientation rows"
+    )
+    ee_orientation_gain: float = setting(1.0, 0, 100, "1/s", "orientation error feedback")
+    ee_max_angular_speed: float = setting(0.2, 0, 10, "rad/s", "cap on the orientation rate")
+    ee_enabled: bool = switch(True, "end-effector task on")
+    constraint_weight: float = setting(10.0, 0, 10_000, "", "w_c relative to the ee rows")
+    constraint_gain: float = setting(2.0, 0, 100, "1/s", "k_c: push back toward the buffer edge")
+    joint_limit_buffer: float = setting(
+        0.15, 0, 1, "rad", "joint-limit buffer width (m for prismatic joints)", lo_open=True
+    )
+    velocity_limit_buffer: float = setting(
+        0.2, 0, 1, "", "speed buffer, fraction of the speed limit", lo_open=True
+    )
+    clearance_min: float = setting(0.05, 0, 1, "m", "distance at which a clearance row is full")
+    clearance_buffer: float = setting(0.20, 0, 1, "m", "clearance buffer width", lo_open=True)
+    joint_limits_enabled: bool = switch(True, "joint-position rows on")
+    velocity_limits_enabled: bool = switch(True, "joint-speed rows on")
+    clearance_enabled: bool = switch(True, "clearance rows on")
+    damping_epsilon: float = setting(
+        0.02, 0, 10, "", "σ_min(J_b) below which the primary is damped", lo_open=True
+    )
+    damping_max: float = setting(0.02, 0, 1, "", "λ_max of the primary")
+    damping_epsilon_ee: float = setting(
+        0.05, 0, 10, "m", "σ_min(J_g) below which the ee rows are damped", lo_open=True
+    )
+    damping_max_ee: float = setting(0.05, 0, 1, "", "λ_max of the ee rows")
+    reaction_penalty: float = setting(0.3, 0, 100, "", "μ: hybrid penalises μ‖(I − P) θ̇‖²")
+    as_epsilon: float = setting(
+        0.1, 0, 10, "m", "σ_k(J_g P) below which μ fades (algorithmic singularity)", lo_open=True
+    )
+    damping_min: float = setting(0.02, 0, 1, "", "λ floor of the secondary: prices joint speed")
+    hard_stage: bool = switch(True, "final stage enforcing bounds and speed limits")
+    return_speed_fraction: float = setting(
+        0.5, 0, 1, "", "a joint outside its range returns at this × v_max", lo_open=True
+    )
 
     def __setattr__(self, name: str, value: object) -> None:
         object.__setattr__(self, name, value)
@@ -77,6 +185,70 @@ class PlannerSettings:
     def revision(self) -> int:
         """Counts assignments to any field: lets the compiled path re-pack only on change."""
         return self.__dict__.get("_revision", 0)
+
+
+class SettingInfo(NamedTuple):
+    """What the GUI and validators know of one numeric setting."""
+
+    name: str
+    lo: float
+    hi: float
+    lo_inclusive: bool
+    unit: str
+    help: str
+
+
+def setting_fields() -> dict[str, SettingInfo]:
+    """Every numeric :class:`PlannerSettings` field with its range, unit and help."""
+    return dict(_SETTING_INFO)
+
+
+def switch_fields() -> tuple[str, ...]:
+    """Names of the boolean :class:`PlannerSettings` fields."""
+    return _SWITCHES
+
+
+_FIELDS = {f.name: f for f in dataclasses.fields(PlannerSettings)}
+_SETTING_INFO = {
+    f.name: SettingInfo(f.name, *f.metadata["range"], f.metadata["unit"], f.metadata["help"])
+    for f in _FIELDS.values()
+    if "range" in f.metadata
+}
+_SWITCHES = tuple(n for n, f in _FIELDS.items() if f.type in ("bool", bool))
+
+
+def check_setting(name: str, value: Any) -> Any:
+    """The validated value of :class:`PlannerSettings` field ``name``.
+
+    Raises :class:`InvalidSetting` naming the field and its accepted range. ``solver``
+    is checked by the planner (:func:`~.solvers.get_solver`), not here.
+    """
+    if name in _SWITCHES:
+        if not isinstance(value, bool | np.bool_ | int) or value not in (0, 1):
+            raise InvalidSetting(f"setting '{name}' needs true or false, got {_snippet(value)}")
+        return bool(value)
+    info = _SETTING_INFO.get(name)
+    if info is None:
+        raise InvalidSetting(f"unknown planner setting '{_snippet(name)}'")
+    if isinstance(value, bool):
+        raise InvalidSetting(f"setting '{name}' needs a number, got {value!r}")
+    try:
+        number = float(value)
+    except (TypeError, ValueError):
+        raise InvalidSetting(f"setting '{name}' needs a number, got {_snippet(value)}") from None
+    inside = (number >= info.lo if info.lo_inclusive else number > info.lo) and number <= info.hi
+    if not (math.isfinite(number) and inside):
+        bracket = "[" if info.lo_inclusive else "("
+        raise InvalidSetting(
+            f"setting '{name}' must be in {bracket}{info.lo:g}, {info.hi:g}], got {_snippet(value)}"
+        )
+    return number
+
+
+def validate_settings(settings: PlannerSettings) -> PlannerSettings:
+    """A checked copy of ``settings`` (every field through :func:`check_setting`)."""
+    values = {n: check_setting(n, getattr(settings, n)) for n in (*_SETTING_INFO, *_SWITCHES)}
+    return PlannerSettings(solver=settings.solver, **values)
 
 
 class ConstraintReport(NamedTuple):
@@ -107,6 +279,9 @@ class StepResult(NamedTuple):
     hard_stage_engaged: bool  # the final stage changed the command
     hard_stage_attitude_exact: bool  # ... and kept the attitude task exact
     solver: str
+    p_world_ee: np.ndarray = np.zeros(3)  # (3,) end-effector position at the step's state [m]
+    R_world_ee: np.ndarray = np.eye(3)  # (3, 3) its orientation
+    p_world_joints: np.ndarray = np.zeros((0, 3))  # (n, 3) arm joint origins [m]
 
     @property
     def active_constraints(self) -> tuple[str, ...]:

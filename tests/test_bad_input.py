@@ -24,7 +24,12 @@ from space_teleop.app.errors import AppError
 from space_teleop.app.loop import SETTING_RANGES, ControlLoop
 from space_teleop.app.scenarios import ScenarioError, load_scenario
 from space_teleop.app.server import Sandbox
-from space_teleop.planner.errors import InvalidJointRange, InvalidTarget, UnknownSolver
+from space_teleop.planner.errors import (
+    InvalidJointRange,
+    InvalidSetting,
+    InvalidTarget,
+    UnknownSolver,
+)
 from space_teleop.planner.model import RobotModel
 from space_teleop.planner.planner import SOLVER_NAMES
 from space_teleop.planner.types import PlannerSettings
@@ -82,9 +87,14 @@ def test_bad_target_is_refused_and_the_last_valid_one_kept(loop, field, value, m
     assert _finite(loop)
 
 
-def test_target_1km_away_keeps_the_state_finite_and_bounded(real_loop):
+def test_target_1km_away_is_refused_and_a_far_reachable_one_is_held(real_loop):
     robot = real_loop.robot
-    real_loop.update_targets(p_world_ee=[1000.0, 0.0, 0.0])
+    before = real_loop.snapshot.targets.p_world_ee.copy()
+    with pytest.raises(InvalidTarget, match="p_world_ee.*1000 m from the origin"):
+        real_loop.update_targets(p_world_ee=[1000.0, 0.0, 0.0])
+    real_loop.run_steps(2)
+    assert np.array_equal(real_loop.snapshot.targets.p_world_ee, before)
+    real_loop.update_targets(p_world_ee=[60.0, 0.0, 0.0])  # accepted, far out of reach
     for _ in range(10):
         snap = real_loop.run_steps(20)
         assert _finite(real_loop)
@@ -167,9 +177,9 @@ def test_bad_setting_is_refused_naming_the_field_and_kept(loop, name):
     loop.run_steps(1)
     before = getattr(loop.planner.settings, name)
     for value in _bad_values(name):
-        with pytest.raises(AppError, match=f"setting '{name}' must be in"):
+        with pytest.raises(InvalidSetting, match=f"setting '{name}' must be in"):
             loop.update_settings(**{name: value})
-    with pytest.raises(AppError, match=f"setting '{name}' needs a number"):
+    with pytest.raises(InvalidSetting, match=f"setting '{name}' needs a number"):
         loop.update_settings(**{name: "fast"})
     loop.run_steps(2)
     assert getattr(loop.planner.settings, name) == before
@@ -181,9 +191,9 @@ def test_bad_setting_is_refused_naming_the_field_and_kept(loop, name):
 
 
 def test_a_rejected_settings_call_applies_nothing(loop):
-    with pytest.raises(AppError, match="attitude_gain"):
+    with pytest.raises(InvalidSetting, match="attitude_gain"):
         loop.update_settings(ee_gain=0.5, attitude_gain=-2.0)
-    with pytest.raises(AppError, match="hard_stage.*true or false"):
+    with pytest.raises(InvalidSetting, match="hard_stage.*true or false"):
         loop.update_settings(hard_stage="off")
     loop.run_steps(1)
     assert loop.planner.settings.ee_gain == PlannerSettings().ee_gain

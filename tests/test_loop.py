@@ -11,7 +11,12 @@ from fake_planner import FakePlanner, fake_factory
 from space_teleop.app.errors import AppError, LoopError
 from space_teleop.app.loop import ControlLoop, LoopStats
 from space_teleop.app.presets import PRESET_NAMES, make_preset
-from space_teleop.planner.errors import InvalidJointRange, InvalidTarget, UnknownSolver
+from space_teleop.planner.errors import (
+    InvalidJointRange,
+    InvalidSetting,
+    InvalidTarget,
+    UnknownSolver,
+)
 from space_teleop.planner.model import RobotModel
 
 
@@ -46,9 +51,9 @@ def test_invalid_commands_raise_clear_errors(loop: ControlLoop) -> None:
         loop.set_joint_range(1, 0.5, 0.1)
     with pytest.raises(InvalidJointRange, match="outside the URDF"):
         loop.set_joint_range(0, -10.0, 0.0)
-    with pytest.raises(AppError, match="unknown planner setting"):
+    with pytest.raises(InvalidSetting, match="unknown planner setting"):
         loop.update_settings(no_such_gain=1.0)
-    with pytest.raises(AppError, match="number"):
+    with pytest.raises(InvalidSetting, match="number"):
         loop.update_settings(ee_gain="fast")
     with pytest.raises(UnknownSolver):
         loop.set_solver("no-such-solver")

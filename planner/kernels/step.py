@@ -86,6 +86,7 @@ MAX_DEPTH = 10.0  # as planner.constraints.constraint.MAX_DEPTH
 FEASIBILITY_TOL = 1e-12  # as planner.hard_stage
 ATTITUDE_TOL = 1e-9
 HARD_RANK_TOL = 1e-6
+MAX_DISTANCE = 100.0  # as planner.types.MAX_TARGET_DISTANCE
 
 
 @kernel
@@ -663,11 +664,14 @@ def _finite(x: np.ndarray) -> bool:
 
 @kernel
 def targets_valid(p, R_ee, R_base, omega, v, center, radius, tol) -> bool:
-    """All finite, both matrices rotations (``|RᵗR − I| ≤ tol``, det ≥ 0), radius ≥ 0."""
+    """All finite, both matrices rotations (``|RᵗR − I| ≤ tol``, det ≥ 0), positions within
+    ``MAX_DISTANCE`` of the origin, radius in [0, 10] (as planner.types.check_target_field)."""
     if not (_finite(p) and _finite(omega) and _finite(v) and _finite(center)):
         return False
     if not (_finite(R_ee) and _finite(R_base)):
         return False
     if not (_rotation_ok(R_ee, tol) and _rotation_ok(R_base, tol)):
         return False
-    return math.isfinite(radius) and radius >= 0.0
+    if np.sum(p * p) > MAX_DISTANCE**2 or np.sum(center * center) > MAX_DISTANCE**2:
+        return False
+    return math.isfinite(radius) and 0.0 <= radius <= 10.0
