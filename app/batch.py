@@ -3,7 +3,7 @@
 ``simulate`` runs scenarios here by default (every solver has a compiled path). The
 step law is the same code as the loop's (the compiled planner step, then the RKMK4
 simulator step, then the momentum residual), only many steps go into one compiled
-call (:func:`~space_teleop.planner.kernels.batch.run_steps`). The ordering matches
+call (:func:`~space_teleop.planner.batch.run_chunk`). The ordering matches
 :class:`~.loop.ControlLoop` tick for tick: a joint-range change scheduled at step
 ``k`` applies before step ``k``; the targets of step ``k`` are the scenario program at
 ``t = k·dt``. Steps run through the Python path (timed for the summary) are: every
@@ -19,12 +19,12 @@ from typing import Any
 
 import numpy as np
 
-from space_teleop.planner.compiled import LAW_CODE, momentum_residual
-from space_teleop.planner.kernels.batch import run_steps
+from space_teleop.planner.batch import Buffers, run_chunk
 from space_teleop.planner.model import RobotModel
-from space_teleop.planner.planner import ROTATION_TOL, Planner, validate_targets
-from space_teleop.planner.simulator import Simulator
-from space_teleop.planner.types import Targets
+from space_teleop.planner.planner import Planner
+from space_teleop.planner.simulator import Simulator, momentum_residual
+from space_teleop.planner.solvers import SOLVER_NAMES
+from space_teleop.planner.types import ROTATION_TOL, Targets, validate_targets
 
 from .errors import AppError
 from .scenarios import Scenario, TargetProgram
@@ -83,7 +83,7 @@ def run_scenario_batch(
     trace_names: tuple[str, ...],
 ) -> tuple[TraceRecorder, list[float], float, Any]:
     """``(trace, planner step times [s], wall time [s], recorder)`` of one scenario run."""
-    if solver not in LAW_CODE:
+    if solver not in SOLVER_NAMES:
         raise AppError(f"unknown algorithm '{solver}'")
     dt = 1.0 / rate
     steps = int(round(duration * rate))
@@ -109,20 +109,11 @@ def run_scenario_batch(
         recorder = SceneRecorder(robot, base, fps=record_fps)
     wall0 = time.perf_counter()
     table = TargetTable(scenario.motion(robot), base, dt)
-    step = planner.compiled
-    assert step is not None  # Planner(compiled=True) is the default
     names, _ = planner.report_labels()
     act_columns = np.array([trace_names.index(n) for n in names], dtype=np.int64)
     size = min(CHUNK, max(steps, 1))
-    buf_q = np.empty((size, robot.nq))
-    buf_dq = np.empty((size, robot.n))
-    buf_att = np.empty((size, 3))
-    buf_ee = np.empty((size, 3))
-    buf_act = np.empty((size, len(names)))
-    buf_flags = np.zeros((size, 3), dtype=np.bool_)
-    buf_mom = np.empty(size)
+    buf = Buffers.allocate(size, robot.nq, robot.n, len(names))
     step_times: list[float] = []
-    joints = sim.tables
     next_change = 0
     k = 0
     try:
@@ -139,15 +130,10 @@ def run_scenario_batch(
             chunk0 = k
             table.load(chunk0, stop)
             if k % SAMPLE_EVERY != 0:
-                step.pack(settings)
-                n_run, q_new = run_steps(
-                    q, 0, min(stop, sample) - chunk0,
-                    table.p, table.R_base, table.omega,
-                    table.v, base.R_world_ee, base.obstacle_center,
-                    float(base.obstacle_radius), planner.h0, planner.lower, planner.upper,
-                    step.values, step.flags, LAW_CODE[solver], dt, step.threshold, step.gjk_guess,
-                    buf_q, buf_dq, buf_att, buf_ee, buf_act, buf_flags, buf_mom,
-                    joints, step.forward_static[6:], step.step_static,
+                n_run, q_new = run_chunk(
+                    planner, q, 0, min(stop, sample) - chunk0,
+                    table.p, table.R_base, table.omega, table.v, base.R_world_ee,
+                    base.obstacle_center, float(base.obstacle_radius), dt, buf,
                 )  # fmt: skip
                 k = chunk0 + n_run
             else:
@@ -161,25 +147,24 @@ def run_scenario_batch(
                     raise AppError(f"step {k} (t = {k / rate:.3f} s): {exc}") from exc
                 step_times.append(time.perf_counter() - t0)
                 row = k - chunk0
-                buf_q[row] = q_new
-                buf_dq[row] = result.dtheta
-                buf_att[row] = result.attitude_error
-                buf_ee[row] = result.ee_position_error
-                buf_act[row] = result.constraints.activation
-                buf_flags[row] = (
+                buf.q[row] = q_new
+                buf.dtheta[row] = result.dtheta
+                buf.attitude_error[row] = result.attitude_error
+                buf.ee_error[row] = result.ee_position_error
+                buf.activation[row] = result.constraints.activation
+                buf.flags[row] = (
                     result.hard_stage_engaged,
                     result.hard_stage_attitude_exact,
                     result.ee_out_of_reach,
                 )
                 q_new = sim.step(q_new, result.dtheta, dt)
-                buf_mom[row] = momentum_residual(sim, q_new, result.dtheta)
+                buf.momentum[row] = momentum_residual(sim, q_new, result.dtheta)
                 k += 1
-            _record(trace, table, buf_q, buf_dq, buf_att, buf_ee, buf_act, buf_flags, buf_mom,
-                    act_columns, planner, chunk0, k, rate, every)  # fmt: skip
+            _record(trace, table, buf, act_columns, planner, chunk0, k, rate, every)
             if recorder is not None:
                 for j in range(chunk0, k):
                     if recorder.due(j * dt):
-                        recorder.frame(j * dt, buf_q[j - chunk0], table.at(j))
+                        recorder.frame(j * dt, buf.q[j - chunk0], table.at(j))
             if on_step is not None:
                 for j in range(chunk0, k):
                     on_step(j)
@@ -197,13 +182,7 @@ def run_scenario_batch(
 def _record(
     trace: TraceRecorder,
     table: TargetTable,
-    q: np.ndarray,
-    dq: np.ndarray,
-    att: np.ndarray,
-    ee: np.ndarray,
-    act: np.ndarray,
-    flags: np.ndarray,
-    momentum: np.ndarray,
+    buf: Buffers,
     act_columns: np.ndarray,
     planner: Planner,
     k0: int,
@@ -219,16 +198,16 @@ def _record(
     rows = ks - k0
     trace.extend(
         t=ks / rate,
-        q=q[rows],
-        dq=dq[rows],
-        att_err=att[rows],
-        ee_err=ee[rows],
+        q=buf.q[rows],
+        dq=buf.dtheta[rows],
+        att_err=buf.attitude_error[rows],
+        ee_err=buf.ee_error[rows],
         act_columns=act_columns,
-        act=act[rows],
+        act=buf.activation[rows],
         target=table.p[ks - table.k0],
-        momentum=momentum[rows],
+        momentum=buf.momentum[rows],
         lower=planner.lower,
         upper=planner.upper,
-        hard_stage=flags[rows, 0],
-        out_of_reach=flags[rows, 2],
+        hard_stage=buf.flags[rows, 0],
+        out_of_reach=buf.flags[rows, 2],
     )

@@ -9,13 +9,16 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
+import subprocess
+import sys
 import time
 
 import numpy as np
 import pinocchio as pin
 
 from space_teleop.planner.model import RobotModel, default_robot
-from space_teleop.planner.planner import COMPILED, SOLVER_NAMES, Planner
+from space_teleop.planner.planner import SOLVER_NAMES, Planner
 from space_teleop.planner.simulator import Simulator
 
 from .warmup import prepare_kernels
@@ -24,6 +27,7 @@ from .warmup import prepare_kernels
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--steps", type=int, default=3000, help="timed steps per solver")
     parser.add_argument("--json", action="store_true", help="print one JSON object")
+    parser.add_argument("--interpreted-only", action="store_true", help=argparse.SUPPRESS)
 
 
 def _stats(samples_s: list[float]) -> dict[str, float]:
@@ -43,6 +47,10 @@ def _time(fn, steps: int) -> dict[str, float]:
 def run(args: argparse.Namespace) -> int:
     if args.steps < 10:
         raise SystemExit("space-teleop bench: --steps must be at least 10")
+    if args.interpreted_only:  # the child of _time_interpreted: NUMBA_DISABLE_JIT is set
+        robot = default_robot()
+        print(json.dumps(_time_solver(robot, Simulator(robot), "hybrid", args.steps, 1.0)))
+        return 0
     prepare_kernels()
     robot = default_robot()
     model, data = robot.model, robot.model.createData()
@@ -58,9 +66,9 @@ def run(args: argparse.Namespace) -> int:
     sim = Simulator(robot)
     bare_us = results["bare_kinematics"]["median_us"]
     solvers = {name: _time_solver(robot, sim, name, args.steps, bare_us) for name in SOLVER_NAMES}
-    reference = {"hybrid": _time_solver(robot, sim, "hybrid", args.steps, bare_us, compiled=False)}
+    reference = {"hybrid": _time_interpreted(args.steps, bare_us)}
     results["solvers"] = solvers
-    results["numpy_reference"] = reference  # the same law without the compiled kernels
+    results["interpreted"] = reference  # the same law run as Python (NUMBA_DISABLE_JIT)
     results["simulator_step"] = _time(lambda: sim.step(q0, np.full(robot.n, 0.1), 1e-3), args.steps)
     results["pink"] = _pink_reference(args.steps)
     if args.json:
@@ -71,7 +79,7 @@ def run(args: argparse.Namespace) -> int:
     label = "bare pinocchio kinematics"
     print(f"{label:34s} median {b['median_us']:6.1f} µs  p99 {b['p99_us']:6.1f} µs")
     rows = [(f"{name} [{e['path']}]", e) for name, e in solvers.items()]
-    rows += [(f"{name} [numpy reference]", e) for name, e in reference.items()]
+    rows += [(f"{name} [interpreted]", e) for name, e in reference.items()]
     for label, e in rows:
         print(
             f"{label:34s} median {e['median_us']:6.1f} µs  p99 {e['p99_us']:6.1f} µs"
@@ -96,11 +104,10 @@ def _time_solver(
     name: str,
     steps: int,
     bare_us: float,
-    compiled: bool = True,
 ) -> dict[str, object]:
     """Closed-loop steps in the bench scene: joint4 in its buffer, the obstacle near the
     end effector, a 10 cm reach; the first 50 steps are warm-up."""
-    planner = Planner(robot, compiled=compiled)
+    planner = Planner(robot)
     planner.set_solver(name)
     q0 = robot.q_home()
     theta = robot.theta(q0)
@@ -120,7 +127,24 @@ def _time_solver(
     entry: dict[str, object] = dict(_stats(samples))
     entry["ratio_to_bare"] = entry["median_us"] / bare_us
     entry["mean_active_constraints"] = float(np.mean(active))
-    entry["path"] = "compiled" if compiled and name in COMPILED else "numpy"
+    from space_teleop.planner.kernels import INTERPRETED
+
+    entry["path"] = "interpreted" if INTERPRETED else "compiled"
+    return entry
+
+
+def _time_interpreted(steps: int, bare_us: float) -> dict[str, object]:
+    """``hybrid`` timed in a child process with numba's JIT disabled (the same law as
+    Python on numpy, pinocchio and coal: what runs while the kernels compile)."""
+    env = dict(os.environ, NUMBA_DISABLE_JIT="1")
+    cmd = [sys.executable, "-m", "space_teleop.app.cli", "bench", "--interpreted-only"]
+    out = subprocess.run(
+        [*cmd, "--steps", str(max(10, steps // 10))], env=env, capture_output=True, text=True
+    )
+    if out.returncode != 0:
+        return {"error": out.stderr.strip().splitlines()[-1:]}
+    entry = json.loads(out.stdout.strip().splitlines()[-1])
+    entry["ratio_to_bare"] = entry["median_us"] / bare_us
     return entry
 
 

@@ -23,8 +23,8 @@ from typing import Any
 
 import numpy as np
 
-from space_teleop.planner.compiled import warm_up
 from space_teleop.planner.model import RobotModel, from_urdf
+from space_teleop.planner.planner import warm_up
 from space_teleop.planner.types import PlannerSettings, Targets
 
 from .errors import LoopError

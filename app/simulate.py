@@ -94,9 +94,7 @@ class Progress:
 
 def constraint_names(planner: Planner) -> tuple[str, ...]:
     """Every constraint the planner can report, in its report order."""
-    return (
-        planner.joint_position.names() + planner.clearance.names() + planner.joint_velocity.names()
-    )
+    return planner.constraint_names()
 
 
 def run_with_progress(

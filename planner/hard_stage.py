@@ -1,4 +1,4 @@
-"""Final stage: joint bounds never crossed, speed limits never exceeded (method §9).
+"""Final stage: joint bounds never crossed, speed limits never exceeded. [ours]
 
 Each joint gets an admissible speed interval for this step: within ``±v_max`` and, for
 bounded joints, such that ``θ + dt θ̇`` stays in ``[θ_min, θ_max]``. A joint already
@@ -6,21 +6,24 @@ outside its (narrowed) range must move back in at no more than ``r = f·v_max``.
 
 If the command leaves the box, offending joints are saturated and the remaining free
 joints re-solved by the minimum-norm correction that keeps ``J_b θ̇`` unchanged
-(saturation in the null space, in the spirit of SNS), until the command fits. When
-fewer free joints remain than the attitude task needs, the command is clipped and the
-attitude is no longer exact; that is reported. [ours]
+(saturation in the null space, in the spirit of SNS: Flacco, De Luca, Khatib 2012),
+until the command fits. When fewer free joints remain than the attitude task needs,
+the command is clipped and the attitude is no longer exact; that is reported.
 """
 
 from __future__ import annotations
 
+import math
 from typing import NamedTuple
 
 import numpy as np
 
-from .kinematics import thin_svd
+from .kernels import kernel
+from .kernels.linalg import matvec, svd_thin, tmatvec
 
 FEASIBILITY_TOL = 1e-12  # [rad/s] slack when comparing with the interval ends
 ATTITUDE_TOL = 1e-9  # [rad/s] residual below which the attitude is "exact"
+RANK_TOL = 1e-6  # relative σ_min of J_b on the free joints below which it is not re-solved
 
 
 class SpeedBox(NamedTuple):
@@ -34,68 +37,84 @@ class HardStageResult(NamedTuple):
     attitude_exact: bool  # J_b θ̇ equals that of the solver's command
 
 
-def admissible(
-    dtheta: np.ndarray,
-    theta: np.ndarray,
-    lower: np.ndarray,
-    upper: np.ndarray,
-    v_max: np.ndarray,
-    dt: float,
-) -> bool:
-    """Fast check: every joint inside its range, stays inside, and under its speed limit."""
-    theta_next = theta + dt * dtheta
-    inside = np.minimum(theta, theta_next) >= lower
-    inside &= np.maximum(theta, theta_next) <= upper
-    inside &= np.abs(dtheta) <= v_max
-    return bool(inside.all())
-
-
-def speed_box(
-    theta: np.ndarray,
-    lower: np.ndarray,
-    upper: np.ndarray,
-    v_max: np.ndarray,
-    dt: float,
-    return_fraction: float,
-) -> SpeedBox:
+@kernel
+def speed_box(theta, lower, upper, v_max, dt, return_fraction) -> SpeedBox:
     """Admissible joint speeds for one step of ``dt`` [s] (continuous joints: ±inf bounds)."""
-    r = return_fraction * v_max
-    with np.errstate(invalid="ignore"):  # inf − inf for continuous joints
-        to_low = (lower - theta) / dt
-        to_high = (upper - theta) / dt
-    low = np.where(theta >= lower, np.maximum(-v_max, to_low), np.minimum(to_low, r))
-    high = np.where(theta <= upper, np.minimum(v_max, to_high), np.maximum(to_high, -r))
-    low = np.where(np.isnan(low), -v_max, low)
-    high = np.where(np.isnan(high), v_max, high)
-    return SpeedBox(low, np.maximum(high, low))
+    n = theta.shape[0]
+    low = np.empty(n)
+    high = np.empty(n)
+    for i in range(n):
+        r = return_fraction * v_max[i]
+        to_low = (lower[i] - theta[i]) / dt
+        to_high = (upper[i] - theta[i]) / dt
+        lo = max(-v_max[i], to_low) if theta[i] >= lower[i] else min(to_low, r)
+        hi = min(v_max[i], to_high) if theta[i] <= upper[i] else max(to_high, -r)
+        if math.isnan(lo):  # inf − inf for continuous joints
+            lo = -v_max[i]
+        if math.isnan(hi):
+            hi = v_max[i]
+        low[i] = lo
+        high[i] = max(hi, lo)
+    return SpeedBox(low, high)
 
 
-def enforce(
-    dtheta: np.ndarray, box: SpeedBox, J_b: np.ndarray | None, rank_tol: float = 1e-6
-) -> HardStageResult:
-    """Fit ``dtheta`` into ``box``, keeping ``J_b dtheta`` when ``J_b`` is given and feasible."""
-    low, high = box
+@kernel
+def admissible(dtheta, theta, lower, upper, v_max, dt) -> bool:
+    """Fast check: every joint inside its range, stays inside, and under its speed limit."""
+    for i in range(theta.shape[0]):
+        nxt = theta[i] + dt * dtheta[i]
+        if min(theta[i], nxt) < lower[i] or max(theta[i], nxt) > upper[i]:
+            return False
+        if not abs(dtheta[i]) <= v_max[i]:
+            return False
+    return True
+
+
+@kernel
+def _clip(x, box: SpeedBox):
+    return np.minimum(np.maximum(x, box.low), box.high)
+
+
+@kernel
+def enforce(dtheta, box: SpeedBox, J_b, keep: bool) -> HardStageResult:
+    """Fit ``dtheta`` into ``box``, keeping ``J_b dtheta`` when ``keep`` and feasible."""
+    n = dtheta.shape[0]
     tol = FEASIBILITY_TOL
-    if np.all(dtheta >= low - tol) and np.all(dtheta <= high + tol):
-        return HardStageResult(np.clip(dtheta, low, high), False, True)
-    if J_b is None:
-        return HardStageResult(np.clip(dtheta, low, high), True, False)
-    omega = J_b @ dtheta
+    fits = True
+    for i in range(n):
+        if dtheta[i] < box.low[i] - tol or dtheta[i] > box.high[i] + tol:
+            fits = False
+    if fits:
+        return HardStageResult(_clip(dtheta, box), False, True)
+    if not keep:
+        return HardStageResult(_clip(dtheta, box), True, False)
+    omega = matvec(J_b, dtheta)
     x = dtheta.copy()
-    free = np.ones(dtheta.shape[0], dtype=bool)
-    for _ in range(dtheta.shape[0]):
-        below, above = x < low - tol, x > high + tol
-        if not (below.any() or above.any()):
+    free = np.ones(n, dtype=np.bool_)
+    m = J_b.shape[0]
+    for _ in range(n):
+        moved = False
+        for i in range(n):
+            if x[i] < box.low[i] - tol:
+                x[i] = box.low[i]
+                free[i] = False
+                moved = True
+            elif x[i] > box.high[i] + tol:
+                x[i] = box.high[i]
+                free[i] = False
+                moved = True
+        if not moved:
             break
-        x = np.where(below, low, np.where(above, high, x))
-        free &= ~(below | above)
-        if free.sum() < J_b.shape[0]:
-            return HardStageResult(np.clip(x, low, high), True, False)
-        U, sigma, Vt = thin_svd(J_b[:, free])
-        if sigma[-1] < rank_tol * max(float(sigma[0]), 1e-300):
-            return HardStageResult(np.clip(x, low, high), True, False)
-        residual = omega - J_b @ x
-        x[free] += Vt.T @ ((U.T @ residual) / sigma)
-    x_fit = np.clip(x, low, high)
-    exact = bool(np.linalg.norm(J_b @ x_fit - omega) < ATTITUDE_TOL)
-    return HardStageResult(x_fit, True, exact)
+        idx = np.flatnonzero(free)
+        if idx.shape[0] < m:
+            return HardStageResult(_clip(x, box), True, False)
+        J_free = np.ascontiguousarray(J_b[:, idx])
+        U, sigma, Vt = svd_thin(J_free)
+        if sigma[-1] < RANK_TOL * max(sigma[0], 1e-300):
+            return HardStageResult(_clip(x, box), True, False)
+        dx = tmatvec(Vt, tmatvec(U, omega - matvec(J_b, x)) / sigma)
+        for c in range(idx.shape[0]):
+            x[idx[c]] += dx[c]
+    x_fit = _clip(x, box)
+    e = matvec(J_b, x_fit) - omega
+    return HardStageResult(x_fit, True, math.sqrt(np.sum(e * e)) < ATTITUDE_TOL)

@@ -1,9 +1,11 @@
 """The planner: tasks + constraints + a selectable solver + the hard stage, per step.
 
-``Planner.step(q, targets, dt)`` is the whole control law: read the state, compute
-the free-floating kinematics once, build the task and constraint rows, solve with the
-selected law, make the command admissible, and report everything in a
-:class:`~.types.StepResult`. It never integrates: the simulator does.
+``Planner.step(q, targets, dt)`` is the whole control law: measure the state, run the
+compiled step (:mod:`.step`) and report everything in a :class:`~.types.StepResult`.
+It never integrates: the simulator does. The law itself is written once, in the
+concept modules (:mod:`.tasks`, :mod:`.constraints`, :mod:`.solvers`,
+:mod:`.hard_stage`); this class holds the robot's tables and the planner's state,
+packs the settings, and asks coal for the few distances the compiled code cannot take.
 """
 
 from __future__ import annotations
@@ -12,33 +14,39 @@ import math
 from typing import NamedTuple
 
 import numpy as np
+import pinocchio as pin
 
-from .compiled import COMPILED_SOLVERS, LAW_CODE, CompiledStep
-from .constraints.clearance import Clearance
-from .constraints.constraint import Constraint, ConstraintContext, ConstraintRows
-from .constraints.joint_position import JointPositionLimit
-from .constraints.joint_velocity import JointVelocityLimit
+from .constraints import joint_position, joint_velocity
+from .constraints.clearance import ClearancePairs
 from .errors import InvalidJointRange
-from .hard_stage import admissible, enforce, speed_box
-from .kernels.step import targets_valid
-from .kinematics import FreeFloatingKinematics, compute_kinematics, thin_svd
+from .kernels import INTERPRETED
+from .kernels.linalg import singular_values
+from .kinematics import compute_kinematics
 from .model import RobotModel
-from .solvers import PRIORITISED, SOLVER_NAMES, Problem, get_solver
-from .tasks.attitude import BaseAttitudeTask
-from .tasks.end_effector import EndEffectorTask
-from .tasks.task import TaskContext
+from .solvers import PRIORITISED, SOLVER_NAMES, law_code
+from .step import StepOutputs, measure, plan_step
+from .tables import robot_tables, settings_record, workspace
 from .types import (
     ROTATION_TOL,
     ConstraintReport,
     PlannerSettings,
     StepResult,
     Targets,
+    check_target_field,
 )
 from .types import validate_targets as _validate_targets
 
-__all__ = ["SOLVER_NAMES", "Planner", "TeachingInfo"]
+__all__ = [
+    "PRIORITISED",
+    "ROTATION_TOL",
+    "SOLVER_NAMES",
+    "Planner",
+    "TeachingInfo",
+    "check_target_field",
+    "validate_targets",
+]
 
-COMPILED = COMPILED_SOLVERS
+BROAD_PHASE_SLACK = 1e-9  # [m] a pair this close to its buffer's edge gets the exact distance
 
 EQUATIONS = {
     "hybrid": "θ̇ = J_b^# ω̃ + P · argmin(‖J_g θ̇ − (ẋ* − J_g θ̇₁)‖² + Σ hᵢ w‖J_cᵢ θ̇ − ẋ'_cᵢ‖²"
@@ -68,40 +76,15 @@ class TeachingInfo(NamedTuple):
     equation: str
 
 
-def _norm(x: np.ndarray) -> float:
-    """‖x‖ of a small vector (math.sqrt of a dot: a fraction of np.linalg.norm's cost)."""
-    return math.sqrt(float(x @ x))
-
-
 def validate_targets(targets: Targets) -> None:
-    """Raise :class:`InvalidTarget` naming the first malformed field of ``targets``."""
-    if not targets_look_valid(targets):
-        _validate_targets(targets)
+    """Raise :class:`~.errors.InvalidTarget` naming the first malformed field."""
+    _validate_targets(targets)
 
 
-def targets_look_valid(targets: Targets) -> bool:
-    """Fast check (one compiled call) that every field is well formed; False means
-    "look closer" (:func:`check_target_field` gives the reason), never a false yes."""
-    arrays = (
-        targets.p_world_ee,
-        targets.R_world_ee,
-        targets.R_world_base,
-        targets.omega_ref_world,
-        targets.v_ref_world_ee,
-        targets.obstacle_center,
-    )
-    for arr, shape in zip(arrays, _FAST_SHAPES, strict=True):
-        if type(arr) is not np.ndarray or arr.dtype != np.float64 or arr.shape != shape:
-            return False
-        if not arr.flags.c_contiguous:  # other layouts would compile another kernel
-            return False
-    radius = targets.obstacle_radius
-    if type(radius) is not float:
-        return False
-    return targets_valid(*arrays, radius, ROTATION_TOL)
-
-
-_FAST_SHAPES = ((3,), (3, 3), (3, 3), (3,), (3,), (3,))
+def _c(x: object) -> np.ndarray:
+    """``x`` as C-contiguous float64 (no copy when it already is): the kernels are
+    compiled for that layout; another would compile a second version."""
+    return np.ascontiguousarray(x, dtype=np.float64)
 
 
 class Planner:
@@ -112,35 +95,56 @@ class Planner:
         robot: RobotModel,
         settings: PlannerSettings | None = None,
         h0: np.ndarray | None = None,
-        compiled: bool = True,
         use_gjk: bool = True,
     ) -> None:
-        """``compiled``: run the solvers through :mod:`.compiled` (same laws, tested
-        equal; False runs the numpy reference path). ``use_gjk``: the
-        compiled path computes non-sphere pair distances itself (else coal, like the
-        reference path)."""
+        """``use_gjk``: the compiled code computes non-sphere primitive pair distances
+        itself (else coal does, as in interpreted mode)."""
         self.robot = robot
         self.settings = settings if settings is not None else PlannerSettings()
-        get_solver(self.settings.solver)  # fail early on a bad name
-        self.h0 = np.zeros(6) if h0 is None else np.asarray(h0, dtype=float).copy()
-        self.lower = robot.lower.copy()
-        self.upper = robot.upper.copy()
-        self.dtheta_prev = np.zeros(robot.n)
-        self.attitude_task = BaseAttitudeTask()
-        self.ee_task = EndEffectorTask()
-        self.joint_position = JointPositionLimit(robot)
-        self.joint_velocity = JointVelocityLimit(robot)
-        self.clearance = Clearance(robot)
-        self._reach = self._estimate_reach()
-        self._compiled = (
-            CompiledStep(robot, self.clearance, self._reach, use_gjk) if compiled else None
-        )
-        self._label_cache: dict[tuple[str, ...], tuple[tuple[str, ...], tuple[str, ...]]] = {}
-        self._compiled_labels: dict[tuple[bool, ...], tuple[tuple[str, ...], tuple[str, ...]]] = {}
+        law_code(self.settings.solver)  # fail early on a bad name
+        self.pairs = ClearancePairs(robot)
+        self.tables, self.table_arrays = robot_tables(robot, self.pairs, use_gjk)
+        h = np.zeros(6) if h0 is None else np.asarray(h0, dtype=float)
+        self.work, self._arrays = workspace(robot, len(self.pairs.pairs), {"h0": h})
+        self._data = robot.model.createData()
+        self.tables_bounded = self._arrays_bounded()  # arm joints with finite limits
+        self._joint_names = joint_position.names(robot.joint_names, self.tables_bounded)
+        self._labels: dict[tuple[bool, bool, bool], tuple[tuple[str, ...], tuple[str, ...]]] = {}
+        self._packed: tuple[PlannerSettings, int] | None = None
+        self._record = settings_record(self.settings)
+
+    def _arrays_bounded(self) -> np.ndarray:
+        return np.array([i for i, j in enumerate(self.robot.joints) if j.bounded], dtype=int)
+
+    # --- state ----------------------------------------------------------------------
+    @property
+    def h0(self) -> np.ndarray:
+        """(6,) conserved centroidal momentum [N s; N m s]."""
+        return self._arrays["h0"]
+
+    @property
+    def lower(self) -> np.ndarray:
+        """(n,) current lower joint bounds (the planner's own array)."""
+        return self._arrays["lower"]
+
+    @property
+    def upper(self) -> np.ndarray:
+        return self._arrays["upper"]
+
+    @property
+    def dtheta_prev(self) -> np.ndarray:
+        """(n,) the last command."""
+        return self._arrays["dtheta_prev"]
+
+    @property
+    def arrays(self) -> dict[str, np.ndarray]:
+        """The workspace's arrays by name (:data:`planner.tables.WORKSPACE_FIELDS`),
+        shared with the compiled step: after :meth:`measure`, the measured state."""
+        return self._arrays
 
     # --- settings -------------------------------------------------------------------
     def set_solver(self, name: str) -> None:
-        get_solver(name)
+        law_code(name)
         self.settings.solver = name
 
     def set_joint_range(self, index: int, lower: float, upper: float) -> None:
@@ -149,7 +153,7 @@ class Planner:
         if not joint.bounded:
             raise InvalidJointRange(f"joint '{joint.name}' is continuous: it has no range")
         lo, hi = float(lower), float(upper)
-        if not (np.isfinite(lo) and np.isfinite(hi)):
+        if not (math.isfinite(lo) and math.isfinite(hi)):
             raise InvalidJointRange(f"joint '{joint.name}': range [{lo}, {hi}] is not finite")
         if lo > hi:
             raise InvalidJointRange(f"joint '{joint.name}': range [{lo}, {hi}] is reversed")
@@ -164,29 +168,28 @@ class Planner:
 
     def reset(self) -> None:
         """Forget the previous command (after a reset of the state)."""
-        self.dtheta_prev = np.zeros(self.robot.n)
+        self.dtheta_prev[:] = 0.0
 
     def default_targets(self, q: np.ndarray) -> Targets:
         """Targets that hold the current end-effector pose and base attitude."""
-        kin = compute_kinematics(self.robot, q, self.h0)
+        model, data = self.robot.model, self._data
+        pin.framesForwardKinematics(model, data, _c(q))
+        T_ee = data.oMf[self.robot.ee_frame_id]
         return Targets(
-            p_world_ee=kin.T_world_ee.translation.copy(),
-            R_world_ee=kin.T_world_ee.rotation.copy(),
-            R_world_base=kin.T_world_base.rotation.copy(),
+            p_world_ee=T_ee.translation.copy(),
+            R_world_ee=T_ee.rotation.copy(),
+            R_world_base=data.oMi[1].rotation.copy(),
         )
 
-    # --- the step -------------------------------------------------------------------
-    def constraints(self) -> list[Constraint]:
+    def settings_record(self) -> np.recarray:
+        """The settings record, re-packed only when the settings changed."""
         s = self.settings
-        out: list[Constraint] = []
-        if s.joint_limits_enabled:
-            out.append(self.joint_position)
-        if s.velocity_limits_enabled:
-            out.append(self.joint_velocity)
-        if s.clearance_enabled:
-            out.append(self.clearance)
-        return out
+        if self._packed is None or self._packed[0] is not s or self._packed[1] != s.revision:
+            self._record = settings_record(s)
+            self._packed = (s, s.revision)
+        return self._record
 
+    # --- the step -------------------------------------------------------------------
     def step(
         self,
         q: np.ndarray,
@@ -199,221 +202,109 @@ class Planner:
         ``activation_override`` forces chosen constraints' activations (by name) to a
         value in [0, 1]: for teaching and for the invariance tests.
         """
-        robot, s = self.robot, self.settings
-        if self._compiled is not None and s.solver in COMPILED and not activation_override:
-            return self._step_compiled(q, targets, dt)
-        solver = get_solver(s.solver)
-        kin = compute_kinematics(robot, q, self.h0)
-        theta = robot.theta(q)
-        task_ctx = TaskContext(kin, targets, s)
-        att = self.attitude_task.command(task_ctx)
-        ee = self.ee_task.command(task_ctx)
-        n = robot.n
-        if not s.ee_enabled:
-            ee = ee._replace(jacobian=np.zeros((0, n)), rate=np.zeros(0))
-
-        ctx = ConstraintContext(
-            robot, kin, theta, self.dtheta_prev, self.lower, self.upper, targets, s
-        )
-        position_like = [c for c in self.constraints() if c is not self.joint_velocity]
-        rows = [c.evaluate(ctx) for c in position_like]
-        activations: list[np.ndarray] = []
-        J_c, rate_c, weight_c = self._active(rows, activation_override, ctx, activations)
-        problem = Problem(
-            kin=kin,
-            settings=s,
-            J_att=kin.J_b,
-            rate_att=att.rate,
-            attitude_enabled=s.attitude_enabled and s.solver != "ee-only",
-            J_ee=ee.jacobian,
-            rate_ee=ee.rate,
-            J_c=J_c,
-            rate_c=rate_c,
-            weight_c=weight_c,
-        )
-        dtheta = np.asarray(solver(problem), dtype=float)
-        if s.velocity_limits_enabled:
-            # Speed margins on this step's own solution, then re-solve if any is active.
-            ctx = ctx._replace(dtheta_ref=dtheta)
-            rows.append(self.joint_velocity.evaluate(ctx))
-            J_v, rate_v, weight_v = self._active(rows[-1:], activation_override, ctx, activations)
-            if J_v.shape[0]:
-                problem = problem._replace(
-                    J_c=np.vstack((problem.J_c, J_v)),
-                    rate_c=np.concatenate((problem.rate_c, rate_v)),
-                    weight_c=np.concatenate((problem.weight_c, weight_v)),
-                )
-                dtheta = np.asarray(solver(problem), dtype=float)
-        report = self._report(rows, activations)
-        if not np.isfinite(dtheta).all():
-            dtheta = np.zeros(n)  # never command NaN; reported via the residuals
-        engaged, exact = False, True
-        if s.hard_stage and not admissible(
-            dtheta, theta, self.lower, self.upper, robot.velocity_limit, dt
-        ):
-            box = speed_box(
-                theta, self.lower, self.upper, robot.velocity_limit, dt, s.return_speed_fraction
-            )
-            keep = kin.J_b if (s.solver in PRIORITISED and problem.attitude_enabled) else None
-            dtheta, engaged, exact = enforce(dtheta, box, keep)
-        self.dtheta_prev = dtheta
-
-        omega = kin.J_b @ dtheta + kin.omega_base0_world
-        omega_cmd = att.rate + kin.omega_base0_world
-        shoulder = robot.data.oMi[2].translation
-        return StepResult(
-            dtheta=dtheta,
-            omega_base_world=omega,
-            omega_cmd_world=omega_cmd,
-            attitude_error=att.error,
-            attitude_residual=_norm(omega - omega_cmd),
-            ee_position_error=ee.error[:3],
-            ee_orientation_error=ee.error[3:],
-            ee_out_of_reach=_norm(targets.p_world_ee - shoulder) > self._reach,
-            constraints=report,
-            hard_stage_engaged=engaged,
-            hard_stage_attitude_exact=exact,
-            solver=s.solver,
-            p_world_ee=kin.T_world_ee.translation.copy(),
-            R_world_ee=kin.T_world_ee.rotation.copy(),
-            p_world_joints=np.array([robot.data.oMi[j].translation for j in range(2, n + 2)]),
-        )
-
-    def _step_compiled(self, q: np.ndarray, targets: Targets, dt: float) -> StepResult:
-        """:meth:`step` through the compiled kernels (no activation override)."""
         s = self.settings
-        out = self._compiled.step(self, q, targets, dt, LAW_CODE[s.solver])
-        enabled = (s.joint_limits_enabled, s.clearance_enabled, s.velocity_limits_enabled)
-        labels = self._compiled_labels.get(enabled)
-        if labels is None:
-            kinds = (self.joint_position, self.clearance, self.joint_velocity)
-            labels = self._labels_for([c for c, on in zip(kinds, enabled, strict=True) if on])
-            self._compiled_labels[enabled] = labels
-        names, row_kinds = labels
-        report = ConstraintReport(names, row_kinds, out.margin, out.activation)
-        dtheta = out.dtheta
-        self.dtheta_prev = dtheta
+        record = self.settings_record()
+        q = _c(q)
+        self.measure(q, targets)
+        names, kinds = self.report_labels()
+        override = np.full(len(names), np.nan)
+        if activation_override:
+            index = {name: i for i, name in enumerate(names)}
+            for name, value in activation_override.items():
+                if name in index:
+                    override[index[name]] = float(value)
+        out: StepOutputs = plan_step(
+            self.tables,
+            self.work,
+            record,
+            _c(targets.p_world_ee),
+            _c(targets.R_world_ee),
+            _c(targets.R_world_base),
+            _c(targets.omega_ref_world),
+            _c(targets.v_ref_world_ee),
+            override,
+            float(dt),
+        )
         return StepResult(
-            dtheta=dtheta,
+            dtheta=out.dtheta,
             omega_base_world=out.omega_base_world,
             omega_cmd_world=out.omega_cmd_world,
             attitude_error=out.attitude_error,
             attitude_residual=out.attitude_residual,
-            ee_position_error=out.ee_position_error,
-            ee_orientation_error=out.ee_orientation_error,
+            ee_position_error=out.ee_error[:3],
+            ee_orientation_error=out.ee_error[3:],
             ee_out_of_reach=out.ee_out_of_reach,
-            constraints=report,
+            constraints=ConstraintReport(names, kinds, out.margin, out.activation),
             hard_stage_engaged=out.hard_stage_engaged,
             hard_stage_attitude_exact=out.hard_stage_attitude_exact,
             solver=s.solver,
             p_world_ee=out.p_world_ee,
             R_world_ee=out.R_world_ee,
-            p_world_joints=out.p_world_joints,
+            p_world_joints=self._arrays["p_w"][2:].copy(),
         )
 
-    @property
-    def compiled(self) -> CompiledStep | None:
-        """The compiled path's tables and packed settings (None: numpy reference only)."""
-        return self._compiled
+    def measure(self, q: np.ndarray, targets: Targets) -> None:
+        """Fill the workspace from ``q``: compiled, with coal for the pairs it flags (or,
+        interpreted, everything from pinocchio and coal)."""
+        s, a = self.settings, self._arrays
+        center, radius = _c(targets.obstacle_center), float(targets.obstacle_radius)
+        if INTERPRETED:
+            self._measure_with_pinocchio(q, center, radius)
+            return
+        threshold = s.clearance_min + s.clearance_buffer + BROAD_PHASE_SLACK
+        count = measure(self.tables, self.work, q, center, radius, threshold, s.clearance_enabled)
+        if count:
+            pin.forwardKinematics(self.robot.model, self._data, q)
+            flagged = np.flatnonzero(a["needs_exact"])
+            self.pairs.exact(self._data, center, radius, a["distance"], a["witness"], flagged)
+
+    def _measure_with_pinocchio(self, q: np.ndarray, center: np.ndarray, radius: float) -> None:
+        model, data, a = self.robot.model, self._data, self._arrays
+        a["A_G"][:] = pin.computeCentroidalMap(model, data, q)
+        pin.computeJointJacobians(model, data, q)  # also data.oMi
+        a["S"][:] = data.J
+        for j in range(model.njoints):
+            a["R_w"][j] = data.oMi[j].rotation
+            a["p_w"][j] = data.oMi[j].translation
+        a["theta_joint"][2:] = self.robot.theta(q)
+        if self.settings.clearance_enabled:
+            self.pairs.exact(data, center, radius, a["distance"], a["witness"])
+
+    def constraint_names(self) -> tuple[str, ...]:
+        """Every constraint row the planner can report (all kinds enabled), in order."""
+        speeds = joint_velocity.names(self.robot.joint_names)
+        return self._joint_names + self.pairs.names + speeds
 
     def report_labels(self) -> tuple[tuple[str, ...], tuple[str, ...]]:
         """Names and kinds of the rows a step reports with the current settings."""
         s = self.settings
-        kinds = (
-            (self.joint_position, s.joint_limits_enabled),
-            (self.clearance, s.clearance_enabled),
-            (self.joint_velocity, s.velocity_limits_enabled),
-        )
-        return self._labels_for([c for c, on in kinds if on])
-
-    def _labels_for(self, kinds: list[Constraint]) -> tuple[tuple[str, ...], tuple[str, ...]]:
-        key = tuple(c.kind for c in kinds)
-        labels = self._label_cache.get(key)
+        key = (s.joint_limits_enabled, s.clearance_enabled, s.velocity_limits_enabled)
+        labels = self._labels.get(key)
         if labels is None:
-            names = tuple(name for c in kinds for name in c.names())
-            row_kinds = tuple(c.kind for c in kinds for _ in c.names())
-            labels = self._label_cache[key] = (names, row_kinds)
-        return labels
-
-    def _active(
-        self,
-        rows: list[ConstraintRows],
-        override: dict[str, float] | None,
-        ctx: ConstraintContext,
-        activations: list[np.ndarray],
-    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Active rows stacked for the solver: ``(J_c, rate_c, w_c h)``.
-
-        Appends each kind's activations (after any override) to ``activations``.
-        """
-        n, w = self.robot.n, self.settings.constraint_weight
-        Js, rates, weights = [], [], []
-        by_kind = {c.kind: c for c in self.constraints()} if override else {}
-        for r in rows:
-            h, active, J, rate = r.activation, r.active, r.jacobian, r.rate
-            if override:
-                h = h.copy()
-                for i, name in enumerate(r.names):
-                    if name in override:
-                        h[i] = float(np.clip(override[name], 0.0, 1.0))
-                active = np.flatnonzero(h > 0.0)
-                constraint = by_kind[r.kind]
-                J = constraint.compute_jacobian(ctx, active) if active.size else np.zeros((0, n))
-                rate = constraint.compute_rate(ctx, r.margin, active)
-            activations.append(h)
-            if active.size:
-                Js.append(J)
-                rates.append(rate)
-                weights.append(w * h[active])
-        if not Js:
-            return np.zeros((0, n)), np.zeros(0), np.zeros(0)
-        if len(Js) == 1:
-            return Js[0], rates[0], weights[0]
-        return np.vstack(Js), np.concatenate(rates), np.concatenate(weights)
-
-    def _report(
-        self, rows: list[ConstraintRows], activations: list[np.ndarray]
-    ) -> ConstraintReport:
-        """Every row's name, kind, margin and activation, in the order of ``rows``."""
-        names, kinds = self._labels(rows)
-        if not rows:
-            return ConstraintReport(names, kinds, np.zeros(0), np.zeros(0))
-        margins = np.concatenate([r.margin for r in rows])
-        return ConstraintReport(names, kinds, margins, np.concatenate(activations))
-
-    def _labels(self, rows: list[ConstraintRows]) -> tuple[tuple[str, ...], tuple[str, ...]]:
-        """Names and kinds of all rows, cached per combination of enabled kinds."""
-        key = tuple(r.kind for r in rows)
-        labels = self._label_cache.get(key)
-        if labels is None:
-            names = tuple(name for r in rows for name in r.names)
-            kinds = tuple(r.kind for r in rows for _ in r.names)
-            labels = self._label_cache[key] = (names, kinds)
+            groups = (
+                (self._joint_names, joint_position.KIND),
+                (self.pairs.names, "clearance"),
+                (joint_velocity.names(self.robot.joint_names), joint_velocity.KIND),
+            )
+            chosen = [g for g, on in zip(groups, key, strict=True) if on]
+            names = tuple(name for names_, _ in chosen for name in names_)
+            kinds = tuple(kind for names_, kind in chosen for _ in names_)
+            labels = self._labels[key] = (names, kinds)
         return labels
 
     # --- teaching -------------------------------------------------------------------
     def teaching(self, q: np.ndarray) -> TeachingInfo:
         kin = compute_kinematics(self.robot, q, self.h0)
-        return teaching_info(kin, self.settings)
-
-    def _estimate_reach(self) -> float:
-        """Upper bound of the arm's reach from the first joint: sum of segment lengths."""
-        import pinocchio as pin
-
-        model, data = self.robot.model, self.robot.model.createData()
-        q = self.robot.q_home()
-        pin.framesForwardKinematics(model, data, q)
-        points = [data.oMi[j].translation for j in range(2, model.njoints)]
-        points.append(data.oMf[self.robot.ee_frame_id].translation)
-        return float(sum(np.linalg.norm(b - a) for a, b in zip(points, points[1:], strict=False)))
+        return teaching_info(kin.free_floating, self.settings)
 
 
-def teaching_info(kin: FreeFloatingKinematics, settings: PlannerSettings) -> TeachingInfo:
-    n = kin.J_b.shape[1]
+def teaching_info(ff, settings: PlannerSettings) -> TeachingInfo:
+    """The DOF budget and singular values at the kinematics ``ff``."""
+    n = ff.J_b.shape[1]
     rows = 6 if settings.ee_orientation_weight > 0 else 3
-    J_g = kin.J_g[:rows]
-    sigma_g = thin_svd(J_g)[1]
-    sigma_gp = thin_svd(J_g @ kin.P)[1]
+    J_g = np.ascontiguousarray(ff.J_g[:rows])
+    sigma_g = singular_values(J_g)
+    sigma_gp = singular_values(np.ascontiguousarray(J_g @ ff.P))
     k = min(rows, n - 3)
     as_distance = float(sigma_gp[k - 1] / max(sigma_g[-1], 1e-300)) if k > 0 else 0.0
     return TeachingInfo(
@@ -421,9 +312,43 @@ def teaching_info(kin: FreeFloatingKinematics, settings: PlannerSettings) -> Tea
         primary_dim=3,
         ee_dim=rows,
         redundancy=n - 3 - rows,
-        sigma_J_b=kin.J_b_sigma.copy(),
+        sigma_J_b=ff.J_b_sigma.copy(),
         sigma_J_g=sigma_g,
         sigma_J_gP=sigma_gp,
         as_distance=as_distance,
         equation=EQUATIONS[settings.solver],
     )
+
+
+def warm_up() -> float:
+    """Compile the kernels, or load them from numba's on-disk cache; returns the seconds.
+
+    One step of the default robot with every constraint kind near its limit, one
+    batch step and one simulator step exercise every kernel; the compiled code serves
+    any robot (the types do not depend on it). The first run after installing takes
+    about half a minute, later ones a fraction of a second.
+    """
+    import time
+
+    from .batch import Buffers, run_chunk
+    from .model import default_robot
+    from .simulator import Simulator
+
+    t0 = time.perf_counter()
+    robot = default_robot()
+    planner = Planner(robot)
+    q = robot.q_home()
+    targets = planner.default_targets(q)
+    targets.obstacle_center = targets.p_world_ee.copy()
+    validate_targets(targets)
+    result = planner.step(q, targets, 1e-3)
+    sim = Simulator(robot)
+    sim.velocity(sim.step(q, result.dtheta, 1e-3), result.dtheta)
+    rows = len(planner.report_labels()[0])
+    out = Buffers.allocate(1, robot.nq, robot.n, rows)
+    run_chunk(
+        planner, q, 0, 1, targets.p_world_ee[None], targets.R_world_base[None],
+        np.zeros((1, 3)), np.zeros((1, 3)), targets.R_world_ee, targets.obstacle_center,
+        targets.obstacle_radius, 1e-3, out,
+    )  # fmt: skip
+    return time.perf_counter() - t0

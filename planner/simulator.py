@@ -14,9 +14,10 @@ from collections.abc import Callable
 import numpy as np
 import pinocchio as pin
 
+from .kernels import INTERPRETED
 from .kernels.dynamics import base_twist as kernel_base_twist
-from .kernels.dynamics import rkmk4_step
-from .kinematics import solve_square
+from .kernels.dynamics import centroidal_map, rkmk4_step
+from .kernels.dynamics import momentum_residual as _momentum_residual
 from .model import RobotModel
 
 JointVelocity = np.ndarray | Callable[[float, np.ndarray], np.ndarray]
@@ -36,25 +37,22 @@ class Simulator:
         self.robot = robot
         self.h0 = np.zeros(6) if h0 is None else np.asarray(h0, dtype=float).copy()
         self._data = robot.model.createData()  # own data: the planner uses robot.data
-        self.tables: tuple | None = None
-        if compiled:
-            from .compiled import joint_table
+        self.tables = None
+        if compiled and not INTERPRETED:
+            from .constraints.clearance import ClearancePairs
+            from .tables import robot_tables
 
-            jt = joint_table(robot)
-            self.tables = (
-                *(jt.parent, jt.kind, jt.idx_q, jt.idx_v, jt.axis, jt.R_parent_joint),
-                *(jt.p_parent_joint, jt.support, jt.mass, jt.com, jt.inertia),
-            )
+            self.tables = robot_tables(robot, ClearancePairs(robot))[0]
 
     def base_twist(self, q: np.ndarray, dtheta: np.ndarray) -> np.ndarray:
         """(6,) base twist (base frame) that keeps momentum at ``h0`` for joint speeds θ̇."""
         if self.tables is not None:
             held = np.ascontiguousarray(dtheta, dtype=float)
             return kernel_base_twist(
-                np.ascontiguousarray(q, dtype=float), held, self.h0, *self.tables
+                np.ascontiguousarray(q, dtype=float), held, self.h0, self.tables
             )
         A_G = pin.computeCentroidalMap(self.robot.model, self._data, q)
-        return solve_square(A_G[:, :6], self.h0 - A_G[:, 6:] @ dtheta)
+        return np.linalg.solve(A_G[:, :6], self.h0 - A_G[:, 6:] @ dtheta)
 
     def velocity(self, q: np.ndarray, dtheta: np.ndarray) -> np.ndarray:
         """(nv,) generalised velocity ``v = (v_base, θ̇)``."""
@@ -72,7 +70,7 @@ class Simulator:
         # v_b = A_b⁻¹ rhs and u̇_b = Jexp6⁻¹ v_b, in one solve.
         A_b = A_G[:, :6] if first_stage else A_G[:, :6] @ pin.Jexp6(u[:6])
         out = np.empty(model.nv)
-        out[:6] = solve_square(A_b, rhs)
+        out[:6] = np.linalg.solve(A_b, rhs)
         out[6:] = dtheta
         return out
 
@@ -82,7 +80,7 @@ class Simulator:
         if field is None and self.tables is not None:
             held = np.ascontiguousarray(dtheta, dtype=float)
             q_in = np.ascontiguousarray(q, dtype=float)
-            return rkmk4_step(q_in, held, float(dt), self.h0, *self.tables)
+            return rkmk4_step(q_in, held, float(dt), self.h0, self.tables)
         model = self.robot.model
 
         def rate(c: float, u: np.ndarray | None) -> np.ndarray:
@@ -99,3 +97,14 @@ class Simulator:
         k4 = rate(1.0, dt * k3)
         u = (dt / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
         return pin.integrate(model, q, u)
+
+
+def momentum_residual(sim: Simulator, q: np.ndarray, dtheta: np.ndarray) -> float:
+    """‖A_G(q) v − h0‖ [SI] for the base twist the momentum balance gives θ̇."""
+    q = np.ascontiguousarray(q, dtype=float)
+    dtheta = np.ascontiguousarray(dtheta, dtype=float)
+    if sim.tables is not None:
+        return _momentum_residual(centroidal_map(q, sim.tables), dtheta, sim.h0)
+    A_G = pin.computeCentroidalMap(sim.robot.model, sim._data, q)
+    v = sim.velocity(q, dtheta)
+    return float(np.linalg.norm(A_G @ v - sim.h0))

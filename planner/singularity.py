@@ -14,7 +14,8 @@ from typing import NamedTuple
 
 import numpy as np
 
-from .kinematics import compute_kinematics, thin_svd
+from .kernels.linalg import singular_values
+from .kinematics import compute_kinematics
 from .model import RobotModel
 
 
@@ -35,9 +36,11 @@ class SingularPath(NamedTuple):
 
 
 def measures(robot: RobotModel, theta: np.ndarray) -> SingularityMeasures:
-    kin = compute_kinematics(robot, robot.configuration(theta))
-    J_p = kin.J_g[:3]
-    return SingularityMeasures(kin.J_b_sigma, thin_svd(J_p)[1], thin_svd(J_p @ kin.P)[1])
+    ff = compute_kinematics(robot, robot.configuration(theta)).free_floating
+    J_p = np.ascontiguousarray(ff.J_g[:3])
+    return SingularityMeasures(
+        ff.J_b_sigma, singular_values(J_p), singular_values(np.ascontiguousarray(J_p @ ff.P))
+    )
 
 
 def find_algorithmic_singularity(

@@ -6,8 +6,14 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from hypothesis import settings
 
 from space_teleop.planner.model import RobotModel, default_robot, from_urdf
+
+# No per-example deadline: the first call of a kernel loads it from numba's cache
+# (tenths of a second), and the machines are shared; examples stay bounded by count.
+settings.register_profile("space-teleop", deadline=None)
+settings.load_profile("space-teleop")
 
 DATA = Path(__file__).parent / "data"
 SIX_DOF_URDF = DATA / "six_dof" / "six_dof.urdf"
@@ -63,6 +69,6 @@ def pytest_sessionstart(session: pytest.Session) -> None:
 
     Later tests start subprocesses that would otherwise all compile at the same time.
     """
-    from space_teleop.planner.compiled import warm_up
+    from space_teleop.planner.planner import warm_up
 
     warm_up()

@@ -12,7 +12,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from space_teleop.planner.activation import raised_cosine
+from space_teleop.planner.constraints.activation import activation as raised_cosine
 from space_teleop.planner.errors import InvalidJointRange, UnknownSolver
 from space_teleop.planner.kinematics import compute_kinematics
 from space_teleop.planner.model import RobotModel

@@ -6,7 +6,11 @@ import numpy as np
 from hypothesis import given
 from hypothesis import strategies as st
 
-from space_teleop.planner.activation import raised_cosine, raised_cosine_derivative
+from space_teleop.planner.constraints.activation import (
+    activation,
+    raised_cosine,
+    raised_cosine_derivative,
+)
 
 buffers = st.floats(min_value=1e-3, max_value=10.0)
 margins = st.floats(min_value=-20.0, max_value=20.0)
@@ -46,7 +50,10 @@ def test_c1_at_the_buffer_ends():
 
 
 def test_extreme_margins_do_not_overflow():
-    """Margins of ±1e307 (a blown-up baseline's speeds) give h without overflow warnings."""
+    """Margins of ±1e307 (a blown-up baseline's speeds) give h without overflow warnings,
+    in the kernel the step uses and in the vectorised copy reports use."""
+    margins = [-1e307, 1e307, -np.inf, np.inf]
     with np.errstate(all="raise"):
-        h = raised_cosine(np.array([-1e307, 1e307, -np.inf, np.inf]), 0.01)
+        h = activation(np.array(margins), 0.01)
     np.testing.assert_array_equal(h, [1.0, 0.0, 1.0, 0.0])
+    assert [raised_cosine(m, 0.01) for m in margins] == [1.0, 0.0, 1.0, 0.0]

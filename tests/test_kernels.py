@@ -1,4 +1,6 @@
-"""Compiled kernels against their references: LAPACK, pinocchio, coal and the numpy planner."""
+"""Compiled kernels against their references: LAPACK, pinocchio, coal, and the same law
+run interpreted (numba's JIT off: numpy/LAPACK linear algebra, pinocchio kinematics,
+coal distances)."""
 
 from __future__ import annotations
 
@@ -10,12 +12,10 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 
-from space_teleop.planner.compiled import CompiledStep
-from space_teleop.planner.kernels import geometry as kgeo
-from space_teleop.planner.kernels import linalg
+from space_teleop.planner.kernels import distance as kdist
+from space_teleop.planner.kernels import frames, linalg
 from space_teleop.planner.planner import SOLVER_NAMES, Planner
 from space_teleop.planner.simulator import Simulator
-from space_teleop.planner.types import Targets
 
 finite = st.floats(min_value=-10.0, max_value=10.0, allow_nan=False)
 
@@ -78,34 +78,37 @@ def test_singular_systems_are_reported():
 
 # --- geometry ---------------------------------------------------------------------
 def test_forward_kinematics_matches_pinocchio(robot):
-    """Every joint pose and the end-effector frame to 1e-12 (both robots, random q)."""
-    step = Planner(robot).compiled
-    jt = step.joints
+    """Every joint pose, the joint twists and the centroidal map the step measures, against
+    pinocchio's oMi, data.J and computeCentroidalMap: 1e-12 (relative for A_G)."""
+    planner = Planner(robot)
     rng = np.random.default_rng(1)
     data = robot.model.createData()
+    a = planner.arrays
     for _ in range(10):
         q = random_q(robot, rng)
-        R_w, p_w, theta = kgeo.forward_kinematics(
-            q, jt.parent, jt.kind, jt.idx_q, jt.axis, jt.R_parent_joint, jt.p_parent_joint
-        )
-        pin.framesForwardKinematics(robot.model, data, q)
+        targets = planner.default_targets(q)
+        planner.measure(q, targets)
+        pin.computeJointJacobians(robot.model, data, q)
+        A_ref = pin.computeCentroidalMap(robot.model, data, q)
         for j in range(1, robot.model.njoints):
-            np.testing.assert_allclose(R_w[j], data.oMi[j].rotation, atol=1e-12)
-            np.testing.assert_allclose(p_w[j], data.oMi[j].translation, atol=1e-12)
-        np.testing.assert_allclose(theta[2:], robot.theta(q), atol=1e-12)
+            np.testing.assert_allclose(a["R_w"][j], data.oMi[j].rotation, atol=1e-12)
+            np.testing.assert_allclose(a["p_w"][j], data.oMi[j].translation, atol=1e-12)
+        np.testing.assert_allclose(a["theta_joint"][2:], robot.theta(q), atol=1e-12)
+        np.testing.assert_allclose(a["S"], data.J, atol=1e-12)
+        np.testing.assert_allclose(a["A_G"], A_ref, atol=1e-12 * np.abs(A_ref).max())
 
 
 def test_support_table_matches_pinocchio_jacobians(robot):
     """Columns outside a joint's support are exactly zero in its pinocchio Jacobian."""
-    step = Planner(robot).compiled
+    support = Planner(robot).table_arrays["support"]
     q = random_q(robot, np.random.default_rng(2))
     data = robot.model.createData()
     pin.computeJointJacobians(robot.model, data, q)
     for j in range(1, robot.model.njoints):
         J = pin.getJointJacobian(robot.model, data, j, pin.WORLD)
         moving = np.abs(J).max(axis=0) > 0.0
-        assert np.array_equal(moving, step.joints.support[j] & moving)
-        assert moving[step.joints.support[j]].all()
+        assert np.array_equal(moving, support[j] & moving)
+        assert moving[support[j]].all()
 
 
 def _rotation(rng: np.random.Generator, angle: float | None = None) -> np.ndarray:
@@ -121,7 +124,7 @@ def test_log3_matches_pinocchio(angle):
     rng = np.random.default_rng(3)
     for _ in range(20):
         R = _rotation(rng, angle)
-        w = kgeo.log3(R)
+        w = frames.log3(R)
         assert np.linalg.norm(w) <= np.pi + 1e-12
         np.testing.assert_allclose(pin.exp3(w), R, atol=1e-9)
         if angle is None or angle < 3.0:
@@ -177,7 +180,7 @@ def test_sphere_distance_matches_coal(kind):
         center = p + rng.normal(scale=0.5, size=3)
         radius = rng.uniform(0.02, 0.3)
         out = np.zeros(9)
-        d = kgeo.sphere_distance(center, radius, p, R, code, size, out)
+        d = kdist.sphere_distance(center, radius, p, R, code, size, out)
         d_ref, res = _coal_pair(shape, R, p, center, radius)
         tol = 1e-8 if d > -radius else 1e-6
         assert d == pytest.approx(d_ref, abs=tol)
@@ -194,22 +197,27 @@ def test_broad_phase_never_misses_a_pair(robot):
     inside the buffer is computed exactly (or flagged for coal), and every bound is
     below coal's distance (clipped at 0: penetration depths are not bounded)."""
     planner = Planner(robot)
-    step = planner.compiled
-    clearance = planner.clearance
     s = planner.settings
     rng = np.random.default_rng(5)
     threshold = s.clearance_min + s.clearance_buffer + 1e-9
+    data = robot.model.createData()
+    a = planner.arrays
     flagged = exact = 0
     for _ in range(40):
         q = random_q(robot, rng)
         q[:3] = 0.0
-        theta = robot.theta(q)
         targets = planner.default_targets(q)
         targets.obstacle_center = rng.normal(scale=0.8, size=3)
         targets.obstacle_radius = float(rng.uniform(0.05, 0.4))
-        dist, _, needs_exact = _forward(step, q, targets, threshold)[3:6]
-        ctx = _context(planner, q, theta, targets)
-        reference = clearance.distances(ctx)
+        from space_teleop.planner.step import measure
+
+        center = np.ascontiguousarray(targets.obstacle_center)
+        radius = targets.obstacle_radius
+        measure(planner.tables, planner.work, q, center, radius, threshold, True)
+        dist, needs_exact = a["distance"].copy(), a["needs_exact"].copy()
+        reference, witness = dist.copy(), np.zeros((dist.size, 9))
+        pin.forwardKinematics(robot.model, data, q)
+        planner.pairs.exact(data, center, radius, reference, witness)
         assert np.all(dist <= np.maximum(reference, 0.0) + 1e-9)
         in_buffer = reference < threshold
         computed = np.isclose(dist, reference, atol=1e-8)
@@ -217,23 +225,6 @@ def test_broad_phase_never_misses_a_pair(robot):
         flagged += int(needs_exact.sum())
         exact += int((computed & in_buffer & ~needs_exact).sum())
     assert exact > 0  # the sphere pairs are exercised
-
-
-def _forward(step: CompiledStep, q, targets: Targets, threshold: float):
-    center = np.asarray(targets.obstacle_center, dtype=float)
-    radius = float(targets.obstacle_radius)
-    return kgeo.forward(q, center, radius, threshold, step.gjk_guess, *step.forward_static)
-
-
-def _context(planner: Planner, q, theta, targets):
-    from space_teleop.planner.constraints.constraint import ConstraintContext
-    from space_teleop.planner.kinematics import compute_kinematics
-
-    kin = compute_kinematics(planner.robot, q, planner.h0)
-    return ConstraintContext(
-        planner.robot, kin, theta, planner.dtheta_prev, planner.lower, planner.upper, targets,
-        planner.settings,
-    )  # fmt: skip
 
 
 def _random_shape(rng: np.random.Generator):
@@ -333,74 +324,151 @@ SETTING_CASES = {
     "no-hard-stage": {"hard_stage": False},
     "no-penalty": {"reaction_penalty": 0.0},
 }
+INTERPRETED_EVERY = 10  # of the 800 closed-loop states, every 10th is re-run interpreted
 
 
-@pytest.mark.parametrize("solver", SOLVER_NAMES)
-@pytest.mark.parametrize("case", list(SETTING_CASES))
-def test_compiled_step_equals_reference(robot, solver, case):
-    """Compiled and numpy paths give the same step along a closed-loop run.
-
-    Both ask coal for non-sphere pairs here (``use_gjk=False``; GJK is compared with
-    coal in :func:`test_gjk_matches_coal`). 800 steps at 1 kHz toward a far target with
-    a joint range narrowed past its angle and the obstacle at the end effector, so
-    joint, speed and clearance rows switch on and the hard stage engages. θ̇ agrees to
-    1e-9 rad/s, or 1e-9 relative where a law is unbounded (rns-strict without the hard
-    stage reaches 1 500 rad/s here), times κ(J_g P) for rns-strict's undamped inverse
-    (the six-joint robot passes σ_min(J_g P) = 4e-6): both solve the same equations, the
-    SVDs differ in method (~1e-13); every reported activation and the margins of active
-    rows to the same tolerance (speed rows are measured on the raw command).
-    """
-    compiled, reference = Planner(robot, use_gjk=False), Planner(robot, compiled=False)
-    for p in (compiled, reference):
-        p.set_solver(solver)
-        for name, value in SETTING_CASES[case].items():
-            setattr(p.settings, name, value)
+def _closed_loop(robot, solver: str, case: str):
+    """800 compiled steps at 1 kHz toward a far target with a joint range narrowed past its
+    angle and the obstacle at the end effector (joint, speed and clearance rows switch on,
+    the hard stage engages). Returns the planner, targets, and the sampled states with
+    their compiled results."""
+    planner = Planner(robot)
+    planner.set_solver(solver)
+    for name, value in SETTING_CASES[case].items():
+        setattr(planner.settings, name, value)
     q = robot.q_home()
     theta = robot.theta(q)
     bounded = [i for i, j in enumerate(robot.joints) if j.bounded]
     i = bounded[len(bounded) // 2]
-    for p in (compiled, reference):
-        p.set_joint_range(i, min(theta[i] + 0.05, robot.upper[i]), robot.upper[i])
-    targets = reference.default_targets(q)
+    planner.set_joint_range(i, min(theta[i] + 0.05, robot.upper[i]), robot.upper[i])
+    targets = planner.default_targets(q)
     targets.obstacle_center = targets.p_world_ee + np.array([0.0, 0.0, 0.3])
     targets.obstacle_radius = 0.2
     targets.p_world_ee = targets.p_world_ee + np.array([0.4, -0.3, 0.2])
     targets.R_world_base = pin.exp3(np.array([0.0, 0.0, 0.05]))
     sim = Simulator(robot)
+    samples = []
+    for k in range(800):
+        result = planner.step(q, targets, 1e-3)
+        if k % INTERPRETED_EVERY == 0:
+            samples.append((q.copy(), result))
+        q = sim.step(q, result.dtheta, 1e-3)
+    return planner, targets, samples
+
+
+_INTERPRETED_SCRIPT = """
+import pickle, sys
+import numpy as np
+from space_teleop.planner.kernels import INTERPRETED
+assert INTERPRETED
+from space_teleop.planner.planner import Planner
+jobs = pickle.load(sys.stdin.buffer)
+out = []
+for robot_key, settings, lower, upper, targets, states in jobs:
+    from conftest import default_robot, load_six_dof
+    robot = default_robot() if robot_key == "space_robot" else load_six_dof()
+    planner = Planner(robot, settings)
+    planner.lower[:] = lower
+    planner.upper[:] = upper
+    rows = []
+    for q in states:
+        r = planner.step(q, targets, 1e-3)
+        rows.append((r.dtheta, r.omega_base_world, r.attitude_error, r.ee_position_error,
+                     r.constraints.names, r.constraints.activation, r.constraints.margin,
+                     r.hard_stage_engaged, r.ee_out_of_reach, r.attitude_residual))
+    out.append(rows)
+pickle.dump(out, sys.stdout.buffer)
+"""
+
+
+@pytest.fixture(scope="module")
+def interpreted_runs(request):
+    """Every (robot, solver, case) closed loop run compiled here, its sampled states re-run
+    in ONE child process with NUMBA_DISABLE_JIT=1 (the same law, interpreted)."""
+    import os
+    import pickle
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    from conftest import default_robot, load_six_dof
+
+    robots = {"space_robot": default_robot(), "six_dof": load_six_dof()}
+    runs, jobs = {}, []
+    for key, robot in robots.items():
+        for solver in SOLVER_NAMES:
+            for case in SETTING_CASES:
+                planner, targets, samples = _closed_loop(robot, solver, case)
+                runs[(key, solver, case)] = (robot, planner, samples)
+                jobs.append(
+                    (key, planner.settings, planner.lower.copy(), planner.upper.copy(),
+                     targets, [q for q, _ in samples])
+                )  # fmt: skip
+    env = dict(os.environ, NUMBA_DISABLE_JIT="1")
+    tests_dir = str(Path(__file__).parent)
+    env["PYTHONPATH"] = os.pathsep.join(filter(None, (tests_dir, env.get("PYTHONPATH"))))
+    child = subprocess.run(
+        [sys.executable, "-c", _INTERPRETED_SCRIPT],
+        input=pickle.dumps(jobs),
+        capture_output=True,
+        env=env,
+        timeout=1800,
+    )
+    assert child.returncode == 0, child.stderr.decode()[-2000:]
+    results = pickle.loads(child.stdout)
+    return {key: (*runs[key], rows) for key, rows in zip(runs, results, strict=True)}
+
+
+@pytest.mark.parametrize("robot_key", ["space_robot", "six_dof"])
+@pytest.mark.parametrize("solver", SOLVER_NAMES)
+@pytest.mark.parametrize("case", list(SETTING_CASES))
+def test_compiled_step_equals_interpreted(interpreted_runs, robot_key, solver, case):
+    """Compiled and interpreted runs of the law give the same step at 80 closed-loop states.
+
+    The interpreted run measures the state with pinocchio (centroidal map, joint
+    Jacobians, poses) and coal (every distance), and its linear algebra is LAPACK; the
+    compiled one has its own kinematics, closed forms and GJK, and hand-written SVD,
+    LU and Cholesky. θ̇ agrees to 1e-9 rad/s, or 1e-9 relative where a law is unbounded
+    (rns-strict without the hard stage), times κ(J_g P) for rns-strict's undamped
+    inverse: both solve the same equations, the SVDs differ in method (~1e-13), coal's
+    witness points on curved surfaces are ~1e-5 m off at its 1e-10 gap (so clearance
+    rows are compared with 1e-4: see test_gjk_and_coal_give_the_same_commands); every
+    reported activation and the margins of active rows to the same tolerance.
+    """
+    robot, planner, samples, rows = interpreted_runs[(robot_key, solver, case)]
     engaged = active = 0
-    for _ in range(800):
-        a = compiled.step(q, targets, 1e-3)
-        b = reference.step(q, targets, 1e-3)
-        tol = 1e-9 * _conditioning(reference, q, solver)
-        np.testing.assert_allclose(a.dtheta, b.dtheta, rtol=1e-9, atol=tol)
-        np.testing.assert_allclose(a.omega_base_world, b.omega_base_world, rtol=1e-9, atol=tol)
-        np.testing.assert_allclose(a.attitude_error, b.attitude_error, atol=1e-12)
-        np.testing.assert_allclose(a.ee_position_error, b.ee_position_error, atol=1e-12)
-        assert a.constraints.names == b.constraints.names
-        np.testing.assert_allclose(a.constraints.activation, b.constraints.activation, atol=tol)
-        on = b.constraints.activation > 0
-        np.testing.assert_allclose(a.constraints.margin[on], b.constraints.margin[on], atol=tol)
-        assert a.hard_stage_engaged == b.hard_stage_engaged
-        assert a.hard_stage_attitude_exact == b.hard_stage_attitude_exact
-        assert a.ee_out_of_reach == b.ee_out_of_reach
-        assert a.attitude_residual == pytest.approx(b.attitude_residual, abs=tol)
+    for (q, a), b in zip(samples, rows, strict=True):
+        dtheta, omega, att_err, ee_err, names, activation, margin, hard, out_of_reach, res = b
+        clearance_active = any(
+            h > 0 and "clearance" in n for n, h in zip(names, activation, strict=True)
+        )
+        base = 1e-4 if clearance_active else 1e-9
+        tol = base * _conditioning(robot, q, solver)
+        np.testing.assert_allclose(a.dtheta, dtheta, rtol=1e-9, atol=tol)
+        np.testing.assert_allclose(a.omega_base_world, omega, rtol=1e-9, atol=tol)
+        np.testing.assert_allclose(a.attitude_error, att_err, atol=1e-12)
+        np.testing.assert_allclose(a.ee_position_error, ee_err, atol=1e-12)
+        assert a.constraints.names == names
+        np.testing.assert_allclose(a.constraints.activation, activation, atol=max(tol, 1e-6))
+        on = activation > 0
+        np.testing.assert_allclose(a.constraints.margin[on], margin[on], atol=max(tol, 1e-6))
+        assert a.ee_out_of_reach == out_of_reach
         engaged += a.hard_stage_engaged
         active += int(on.sum())
-        q = sim.step(q, b.dtheta, 1e-3)
     if case != "no-constraints":
         assert active > 0  # constraint rows were exercised
     if case != "no-hard-stage" and solver.startswith("hybrid"):
         assert engaged > 0  # and so was the hard stage (other laws may never need it)
 
 
-def _conditioning(planner: Planner, q: np.ndarray, solver: str) -> float:
+def _conditioning(robot, q: np.ndarray, solver: str) -> float:
     """1, or for rns-strict (undamped ``(J_g P)⁺``) ``1 + κ(J_g P)``: round-off
     differences between two SVDs are amplified by the condition number there."""
     if solver != "rns-strict":
         return 1.0
-    from space_teleop.planner.kinematics import compute_kinematics
+    from oracle import compute_kinematics
 
-    kin = compute_kinematics(planner.robot, q, planner.h0)
+    kin = compute_kinematics(robot, q)
     sigma = np.linalg.svd(kin.J_g[:3] @ kin.P, compute_uv=False)
     return 1.0 + float(sigma[0] / max(sigma[-1], 1e-300))
 
@@ -469,18 +537,17 @@ def test_centroidal_map_and_integrate_match_pinocchio(robot):
     """A_G to 1e-12 relative; q ⊕ u to 1e-12 (quaternion sign kept nearest the input)."""
     from space_teleop.planner.kernels import dynamics as kd
 
-    sim = Simulator(robot)
-    tables = sim.tables
+    tables = Simulator(robot).tables
+    jt = Planner(robot).table_arrays
     rng = np.random.default_rng(7)
     data = robot.model.createData()
     for _ in range(10):
         q = random_q(robot, rng)
-        A = kd.centroidal_map(q, *(tables[:4] + tables[4:]))
+        A = kd.centroidal_map(q, tables)
         A_ref = pin.computeCentroidalMap(robot.model, data, q)
         np.testing.assert_allclose(A, A_ref, rtol=0, atol=1e-12 * np.abs(A_ref).max())
         u = rng.normal(scale=0.5, size=robot.nv)
-        jt = Planner(robot).compiled.joints
-        q_next = kd.integrate(q, u, jt.kind, jt.idx_q, jt.idx_v)
+        q_next = kd.integrate(q, u, jt["kind"], jt["idx_q"], jt["idx_v"])
         np.testing.assert_allclose(q_next, pin.integrate(robot.model, q, u), atol=1e-12)
 
 

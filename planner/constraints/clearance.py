@@ -1,10 +1,15 @@
 """Clearance between arm links and the satellite body, and a movable spherical obstacle.
 
-Distances and nearest points come from pinocchio's geometry model with coal (the
-URDF's collision primitives). For a pair with nearest points ``p1`` (on body 1),
-``p2`` (on body 2) and unit normal ``n`` from 1 to 2, ``ḋ = nᵀ (v_p2 − v_p1)`` with
-``v_p = v_o + ω × (p − o)`` from each body's joint Jacobian; the base twist is then
-eliminated with ``K`` like every other free-floating Jacobian.
+Rows ``c = d(arm link, body) − d_min ≥ 0``. For a pair with nearest points ``p1`` (on
+body 1), ``p2`` (on body 2) and unit normal ``n`` from 1 to 2,
+``ḋ = nᵀ (v_p2 − v_p1)`` with ``v_p = v + ω × p`` from each body's world twist; the
+base twist is then eliminated with ``K`` like every other free-floating Jacobian.
+Arm links within ``ADJACENT_DEPTH`` joints of the base are mounted on it and are not
+checked against it (they are always in contact there). [ours]
+
+:class:`ClearancePairs` sets the pairs up once (Python, pinocchio's geometry model);
+the distances themselves come from :func:`planner.kernels.distance.clearance_distances`
+(compiled) or coal (:meth:`ClearancePairs.exact`).
 """
 
 from __future__ import annotations
@@ -13,19 +18,58 @@ import coal
 import numpy as np
 import pinocchio as pin
 
+from ..kernels import kernel
 from ..model import RobotModel
-from ..types import Targets
-from .constraint import (
-    Constraint,
-    ConstraintContext,
-    ConstraintRows,
-    push_back_rate,
-    rows_from_margins,
-)
+from .activation import push_back_rate
 
+KIND = "clearance"
 GJK_TOLERANCE = 1e-10  # [m] coal's default 1e-6 makes distance noise visible in Jacobian checks
 BASE_JOINT = 1  # the free-flyer joint carries the satellite body
 ADJACENT_DEPTH = 2  # arm bodies this many joints from the base are skipped vs the body
+
+
+@kernel
+def compute_margin(distance: np.ndarray, clearance_min: float) -> np.ndarray:
+    """(m,) margins ``d − d_min`` [m]."""
+    return distance - clearance_min
+
+
+@kernel
+def compute_jacobian(t, S: np.ndarray, K: np.ndarray, witness: np.ndarray, k: int) -> np.ndarray:
+    """(n,) row ``∂ċ_k/∂θ̇`` of pair ``k`` from its witness points and normal.
+
+    For a witness point ``p`` on the body of joint ``j``, ``nᵀ v_p = nᵀ v + (p × n)ᵀ ω``
+    summed over the world twists ``S`` of the columns that move body ``j``; the base
+    columns are then eliminated with ``K``.
+    """
+    nv = S.shape[1]
+    row = np.zeros(nv)
+    nx, ny, nz = witness[k, 6], witness[k, 7], witness[k, 8]
+    for side in range(2):
+        j = t.pair_joints[k, side]
+        if j == 0:  # the world (the obstacle) does not move
+            continue
+        sign = 1.0 if side == 1 else -1.0
+        px, py, pz = witness[k, 3 * side], witness[k, 3 * side + 1], witness[k, 3 * side + 2]
+        cx, cy, cz = py * nz - pz * ny, pz * nx - px * nz, px * ny - py * nx  # p × n
+        for c in range(nv):
+            if t.support[j, c]:
+                row[c] += sign * (
+                    nx * S[0, c] + ny * S[1, c] + nz * S[2, c]
+                    + cx * S[3, c] + cy * S[4, c] + cz * S[5, c]
+                )  # fmt: skip
+    n = nv - 6
+    out = row[6:].copy()
+    for c in range(n):
+        for i in range(6):
+            out[c] += row[i] * K[i, c]
+    return out
+
+
+@kernel
+def compute_rate(margin: float, s) -> float:
+    """Desired ``ċ``: back toward the buffer's edge (:func:`.activation.push_back_rate`)."""
+    return push_back_rate(margin, s.clearance_buffer, s.constraint_gain)
 
 
 def _link_name(geometry_name: str) -> str:
@@ -33,21 +77,19 @@ def _link_name(geometry_name: str) -> str:
     return stem if suffix.isdigit() else geometry_name
 
 
-class Clearance(Constraint):
-    """Rows ``d(arm link, body) − d_min ≥ 0`` for the satellite body and the obstacle.
+class ClearancePairs:
+    """The collision pairs a robot is checked for, their names and coal's exact queries.
 
-    Arm links within ``ADJACENT_DEPTH`` joints of the base are mounted on it and are
-    not checked against it (they are always in contact there). [ours]
+    The geometry model is the robot's collision model plus a sphere for the obstacle
+    (its placement and radius follow the targets).
     """
-
-    kind = "clearance"
 
     def __init__(self, robot: RobotModel, obstacle_radius: float = 0.25) -> None:
         self.robot = robot
         model = robot.model
         self.geometry = robot.collision_model.copy()
         self._radius = float(obstacle_radius)
-        self._center: tuple[float, ...] = (0.0, 0.0, 0.0)  # obstacle placement starts at 0
+        self._center: tuple[float, ...] = (0.0, 0.0, 0.0)
         obstacle = pin.GeometryObject("obstacle", 0, pin.SE3.Identity(), coal.Sphere(self._radius))
         self.obstacle_id = self.geometry.addGeometryObject(obstacle)
 
@@ -69,8 +111,10 @@ class Clearance(Constraint):
         for a, b in pairs:
             self.geometry.addCollisionPair(pin.CollisionPair(a, b))
         self.pairs = pairs
-        self._joint = [(objects[a].parentJoint, objects[b].parentJoint) for a, b in pairs]
-        self._names = tuple(
+        self.pair_joints = np.array(
+            [(objects[a].parentJoint, objects[b].parentJoint) for a, b in pairs], dtype=np.int64
+        ).reshape(len(pairs), 2)
+        self.names = tuple(
             f"{_link_name(objects[a].name)}–{_link_name(objects[b].name)} clearance"
             for a, b in pairs
         )
@@ -83,71 +127,39 @@ class Clearance(Constraint):
             request.epa_tolerance = GJK_TOLERANCE
         return geometry_data
 
-    def names(self) -> tuple[str, ...]:
-        return self._names
-
-    def update_obstacle(self, targets: Targets) -> None:
-        """Move/resize the obstacle only when the targets changed it (cheap otherwise)."""
-        radius = float(targets.obstacle_radius)
-        center = tuple(np.asarray(targets.obstacle_center, dtype=float).tolist())
-        if radius == self._radius and center == self._center:
+    def update_obstacle(self, center: np.ndarray, radius: float) -> None:
+        """Move/resize the obstacle only when it changed (cheap otherwise)."""
+        radius = float(radius)
+        key = tuple(np.asarray(center, dtype=float).tolist())
+        if radius == self._radius and key == self._center:
             return
         obstacle = self.geometry.geometryObjects[self.obstacle_id]
         if radius != self._radius:
             obstacle.geometry = coal.Sphere(radius)
             self.geometry_data = self._make_geometry_data()
             self._radius = radius
-        obstacle.placement = pin.SE3(np.eye(3), np.array(center))
-        self._center = center
+        obstacle.placement = pin.SE3(np.eye(3), np.array(key))
+        self._center = key
 
-    def distances(self, ctx: ConstraintContext) -> np.ndarray:
-        """(m,) signed distances [m] of all pairs at the configuration in ``robot.data``."""
-        self.update_obstacle(ctx.targets)
-        model, data = self.robot.model, self.robot.data
-        pin.updateGeometryPlacements(model, data, self.geometry, self.geometry_data)
-        pin.computeDistances(self.geometry, self.geometry_data)
-        return np.array([r.min_distance for r in self.geometry_data.distanceResults])
+    def exact(
+        self,
+        data: pin.Data,
+        center: np.ndarray,
+        radius: float,
+        distance: np.ndarray,
+        witness: np.ndarray,
+        pairs: np.ndarray | None = None,
+    ) -> None:
+        """coal's exact distances and witnesses, in place, for ``pairs`` (default: all).
 
-    def compute_error(self, ctx: ConstraintContext) -> np.ndarray:
-        return self.distances(ctx) - ctx.settings.clearance_min
-
-    def compute_jacobian(self, ctx: ConstraintContext, rows: np.ndarray) -> np.ndarray:
-        """Rows ``∂ḋ/∂θ̇``; needs :meth:`distances` at this configuration first.
-
-        For a witness point ``p`` on the body of joint ``j`` (origin ``o``), ``nᵀ v_p =
-        [n; (p − o) × n]ᵀ J_j v`` with ``J_j`` the joint's LOCAL_WORLD_ALIGNED Jacobian.
+        ``data`` must hold the joint placements (``oMi``) of the configuration.
         """
-        model, data = self.robot.model, self.robot.data
-        out = np.zeros((rows.size, model.nv))
-        jacobians: dict[int, np.ndarray] = {}
-        origins: dict[int, np.ndarray] = {}
-
-        def add(k: int, joint_id: int, point: np.ndarray, n: np.ndarray, sign: float) -> None:
-            if joint_id == 0:  # the world (the obstacle) does not move
-                return
-            if joint_id not in jacobians:
-                jacobians[joint_id] = pin.getJointJacobian(
-                    model, data, joint_id, pin.LOCAL_WORLD_ALIGNED
-                )
-                origins[joint_id] = data.oMi[joint_id].translation
-            rx, ry, rz = point - origins[joint_id]
-            nx, ny, nz = n
-            w = (nx, ny, nz, ry * nz - rz * ny, rz * nx - rx * nz, rx * ny - ry * nx)
-            out[k] += sign * (np.array(w) @ jacobians[joint_id])
-
-        for k, i in enumerate(rows.tolist()):
-            result = self.geometry_data.distanceResults[i]
-            normal = result.normal
-            j1, j2 = self._joint[i]
-            add(k, j2, result.getNearestPoint2(), normal, 1.0)
-            add(k, j1, result.getNearestPoint1(), normal, -1.0)
-        return out[:, :6] @ ctx.kin.K + out[:, 6:]
-
-    def compute_rate(
-        self, ctx: ConstraintContext, margin: np.ndarray, rows: np.ndarray
-    ) -> np.ndarray:
-        return push_back_rate(ctx, margin[rows], ctx.settings.clearance_buffer)
-
-    def evaluate(self, ctx: ConstraintContext) -> ConstraintRows:
-        margin = self.compute_error(ctx)
-        return rows_from_margins(self, ctx, margin, ctx.settings.clearance_buffer)
+        self.update_obstacle(center, radius)
+        pin.updateGeometryPlacements(self.robot.model, data, self.geometry, self.geometry_data)
+        which = range(len(self.pairs)) if pairs is None else pairs.tolist()
+        for i in which:
+            result = pin.computeDistance(self.geometry, self.geometry_data, i)
+            distance[i] = result.min_distance
+            witness[i, 0:3] = result.getNearestPoint1()
+            witness[i, 3:6] = result.getNearestPoint2()
+            witness[i, 6:9] = result.normal

@@ -1,57 +1,48 @@
-"""Joint position limits, lower and upper separately, with bounds editable at run time."""
+"""Joint position limits, lower and upper separately, with bounds editable at run time.
+
+Rows ``θ_i − θ_min,i ≥ 0`` and ``θ_max,i − θ_i ≥ 0`` for every bounded joint, in the
+order (joint, lower), (joint, upper); their Jacobians are ``±e_iᵀ``. The bounds are
+read from the planner's state every step (the user may narrow or widen them).
+"""
 
 from __future__ import annotations
 
 import numpy as np
 
-from ..model import RobotModel
-from .constraint import (
-    Constraint,
-    ConstraintContext,
-    ConstraintRows,
-    push_back_rate,
-    rows_from_margins,
-)
+from ..kernels import kernel
+from .activation import push_back_rate
+
+KIND = "joint_position"
 
 
-class JointPositionLimit(Constraint):
-    """Rows ``θ_i − θ_min,i ≥ 0`` and ``θ_max,i − θ_i ≥ 0`` for every bounded joint.
+@kernel
+def compute_margin(
+    theta: np.ndarray, lower: np.ndarray, upper: np.ndarray, bounded: np.ndarray
+) -> np.ndarray:
+    """(2 nb,) margins [rad or m]: ``θ − θ_min`` and ``θ_max − θ`` per bounded joint."""
+    nb = bounded.shape[0]
+    margin = np.empty(2 * nb)
+    for k in range(nb):
+        i = bounded[k]
+        margin[2 * k] = theta[i] - lower[i]
+        margin[2 * k + 1] = upper[i] - theta[i]
+    return margin
 
-    The bounds are read from the context each step (the user may narrow or widen them).
-    """
 
-    kind = "joint_position"
+@kernel
+def compute_jacobian(bounded: np.ndarray, n: int, k: int) -> np.ndarray:
+    """(n,) row of margin ``k``: ``+e_i`` for a lower bound, ``−e_i`` for an upper."""
+    row = np.zeros(n)
+    row[bounded[k // 2]] = 1.0 if k % 2 == 0 else -1.0
+    return row
 
-    def __init__(self, robot: RobotModel) -> None:
-        bounded = [i for i, j in enumerate(robot.joints) if j.bounded]
-        self.index = np.array(bounded, dtype=int)  # joint index of each lower/upper pair
-        self._names = tuple(
-            f"{robot.joints[i].name} {side}" for i in bounded for side in ("lower", "upper")
-        )
-        n, m = robot.n, 2 * len(bounded)
-        self._jacobian = np.zeros((m, n))
-        self._jacobian[0::2, self.index] = np.eye(len(bounded))
-        self._jacobian[1::2, self.index] = -np.eye(len(bounded))
 
-    def names(self) -> tuple[str, ...]:
-        return self._names
+@kernel
+def compute_rate(margin: float, s) -> float:
+    """Desired ``ċ``: back toward the buffer's edge (:func:`.activation.push_back_rate`)."""
+    return push_back_rate(margin, s.joint_limit_buffer, s.constraint_gain)
 
-    def compute_error(self, ctx: ConstraintContext) -> np.ndarray:
-        idx = self.index
-        margin = np.empty(2 * idx.size)
-        margin[0::2] = ctx.theta[idx] - ctx.lower[idx]
-        margin[1::2] = ctx.upper[idx] - ctx.theta[idx]
-        return margin
 
-    def compute_jacobian(self, ctx: ConstraintContext, rows: np.ndarray) -> np.ndarray:
-        return self._jacobian[rows]
-
-    def compute_rate(
-        self, ctx: ConstraintContext, margin: np.ndarray, rows: np.ndarray
-    ) -> np.ndarray:
-        return push_back_rate(ctx, margin[rows], ctx.settings.joint_limit_buffer)
-
-    def evaluate(self, ctx: ConstraintContext) -> ConstraintRows:
-        return rows_from_margins(
-            self, ctx, self.compute_error(ctx), ctx.settings.joint_limit_buffer
-        )
+def names(joint_names: list[str], bounded: np.ndarray) -> tuple[str, ...]:
+    """Row names, ``"<joint> lower"`` and ``"<joint> upper"``."""
+    return tuple(f"{joint_names[i]} {side}" for i in bounded for side in ("lower", "upper"))

@@ -1,15 +1,30 @@
-"""Compiled kernels (numba) for the per-step hot path of the planner and simulator.
+"""Compiled numerics (numba) that the planner's law is written on.
 
-The readable reference implementation is the numpy code in :mod:`planner.kinematics`,
-:mod:`planner.solvers`, :mod:`planner.constraints` and :mod:`planner.hard_stage`; these
-kernels compute the same quantities without Python's per-call overhead and are tested
-against it. Compiled code is cached on disk (numba ``cache=True``): the first run after
-installing compiles for about half a minute, later runs load the cache in well under a
-second.
+This folder holds the low-level pieces: small dense linear algebra (:mod:`.linalg`),
+forward kinematics and rotations (:mod:`.frames`), the centroidal momentum map and the
+Lie-group integrator (:mod:`.dynamics`), clearance distances (:mod:`.distance`,
+:mod:`.gjk`) and the struct types that carry a robot's tables into compiled code
+(:mod:`.structs`). The law itself (tasks, constraints, solvers, hard stage, the step)
+lives in the planner's concept folders and is written with :data:`kernel` too, so the
+code that runs is the code you read.
+
+Two ways to run the same code:
+
+- compiled (the default): numba compiles each kernel on first use and caches it on
+  disk; the first run after installing takes about half a minute, later runs load the
+  cache in a fraction of a second;
+- interpreted (``NUMBA_DISABLE_JIT=1`` in the environment before the first import):
+  every kernel is plain Python on numpy, the linear algebra goes to LAPACK, and
+  kinematics and distances come from pinocchio and coal. Slower per step but with no
+  compile; used while the compiled code is being built, and by tests as a check.
 """
 
-from numba import njit
+from numba import config, njit
+
+INTERPRETED: bool = bool(config.DISABLE_JIT)
+"""True when numba's JIT is disabled for this process (every kernel runs as Python)."""
 
 kernel = njit(cache=True, error_model="numpy", nogil=True)
-"""The decorator of every kernel: cached on disk, IEEE division (no ZeroDivisionError
-branches: a zero divisor gives inf/NaN, which the callers check), GIL released."""
+"""The decorator of every kernel: cached on disk, IEEE division (a zero divisor gives
+inf/NaN, which the callers check), GIL released. Under ``NUMBA_DISABLE_JIT`` it
+returns the Python function unchanged."""

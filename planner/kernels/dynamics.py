@@ -21,7 +21,7 @@ import math
 import numpy as np
 
 from . import kernel
-from .geometry import CONTINUOUS, PRISMATIC, ROOT, forward_kinematics_into, quaternion_matrix
+from .frames import CONTINUOUS, PRISMATIC, ROOT, forward_kinematics_into, quaternion_matrix
 from .linalg import lu_solve, matmul, matvec
 
 
@@ -228,14 +228,14 @@ def joint_twists_into(R_w, p_w, kind, idx_v, axis, S) -> None:
 
 
 @kernel
-def centroidal_map(q, parent, kind, idx_q, idx_v, axis, R_pj, p_pj, support, mass, com, inertia):
-    """(6, nv) centroidal momentum map ``A_G(q)`` (linear; angular about the CoM)."""
-    nj, nv = support.shape
+def centroidal_map(q, t):
+    """(6, nv) centroidal momentum map ``A_G(q)`` (linear; angular about the CoM).
+
+    ``t``: the robot's tables (:class:`planner.tables.RobotTables`).
+    """
+    nj, nv = t.support.shape
     A = np.empty((6, nv))
-    W = workspace(nj, nv)
-    centroidal_map_into(
-        q, parent, kind, idx_q, idx_v, axis, R_pj, p_pj, support, mass, com, inertia, A, W
-    )
+    centroidal_map_into(q, t, A, workspace(nj, nv))
     return A
 
 
@@ -253,12 +253,15 @@ def workspace(nj: int, nv: int):
 
 
 @kernel
-def centroidal_map_into(
-    q, parent, kind, idx_q, idx_v, axis, R_pj, p_pj, support, mass, com, inertia, A, W
-) -> None:
-    """:func:`centroidal_map` into ``A`` using the workspace ``W``."""
+def centroidal_map_into(q, t, A, W) -> None:
+    """:func:`centroidal_map` into ``A`` using the workspace ``W`` (also leaves the joint
+    poses and twists of ``q`` in ``W[0]``, ``W[1]``, ``W[2]`` and ``W[3]``)."""
     R_w, p_w, theta, S, c_w, M = W
-    forward_kinematics_into(q, parent, kind, idx_q, axis, R_pj, p_pj, R_w, p_w, theta)
+    kind, idx_v, axis, support = t.kind, t.idx_v, t.axis, t.support
+    mass, com, inertia = t.mass, t.com, t.inertia
+    forward_kinematics_into(
+        q, t.parent, kind, t.idx_q, axis, t.R_parent_joint, t.p_parent_joint, R_w, p_w, theta
+    )
     nj = kind.shape[0]
     nv = support.shape[1]
     joint_twists_into(R_w, p_w, kind, idx_v, axis, S)
@@ -314,11 +317,10 @@ def centroidal_map_into(
 
 
 @kernel
-def rkmk4_step(
-    q, dtheta, dt, h0, parent, kind, idx_q, idx_v, axis, R_pj, p_pj, support, mass, com, inertia
-):
+def rkmk4_step(q, dtheta, dt, h0, t):
     """RKMK4 step of the free-floating state under a held joint velocity (see Simulator)."""
-    nj, nv = support.shape
+    kind, idx_q, idx_v = t.kind, t.idx_q, t.idx_v
+    nj, nv = t.support.shape
     n = nv - 6
     W = workspace(nj, nv)
     M = W[5]
@@ -337,9 +339,7 @@ def rkmk4_step(
             for k in range(nv):
                 u[k] = weights[stage] * dt * ks[stage - 1, k]
             integrate_into(q, u, kind, idx_q, idx_v, qs, M)
-        centroidal_map_into(
-            qs, parent, kind, idx_q, idx_v, axis, R_pj, p_pj, support, mass, com, inertia, A, W
-        )
+        centroidal_map_into(qs, t, A, W)
         momentum_rhs(A, dtheta, h0, rhs)
         if stage == 0:
             for a in range(6):
@@ -386,9 +386,22 @@ def base_twist_from_map(A: np.ndarray, dtheta: np.ndarray, h0: np.ndarray) -> np
 
 
 @kernel
-def base_twist(
-    q, dtheta, h0, parent, kind, idx_q, idx_v, axis, R_pj, p_pj, support, mass, com, inertia
-):
+def base_twist(q, dtheta, h0, t):
     """(6,) base twist (base frame) keeping the momentum at ``h0``: ``A_b⁻¹ (h0 − A_θ θ̇)``."""
-    A = centroidal_map(q, parent, kind, idx_q, idx_v, axis, R_pj, p_pj, support, mass, com, inertia)
-    return base_twist_from_map(A, dtheta, h0)
+    return base_twist_from_map(centroidal_map(q, t), dtheta, h0)
+
+
+@kernel
+def momentum_residual(A: np.ndarray, dtheta: np.ndarray, h0: np.ndarray) -> float:
+    """‖A_G v − h0‖ with ``v = (v_b, θ̇)``, ``v_b`` the base twist the balance gives θ̇."""
+    x = base_twist_from_map(A, dtheta, h0)
+    nv = A.shape[1]
+    r2 = 0.0
+    for a in range(6):
+        h = -h0[a]
+        for k in range(6):
+            h += A[a, k] * x[k]
+        for k in range(nv - 6):
+            h += A[a, 6 + k] * dtheta[k]
+        r2 += h * h
+    return math.sqrt(r2)

@@ -17,7 +17,7 @@ import math
 
 import numpy as np
 
-from . import kernel
+from . import INTERPRETED, kernel
 
 JACOBI_SWEEPS = 60  # one-sided Jacobi converges quadratically: < 10 sweeps in practice
 
@@ -215,3 +215,36 @@ def singular_values(A: np.ndarray) -> np.ndarray:
     if A.shape[0] <= A.shape[1]:
         return svd_thin(A)[1]
     return svd_thin(np.ascontiguousarray(A.T))[1]
+
+
+# --- interpreted mode: the same functions on numpy/LAPACK (hand loops are slow in Python)
+if INTERPRETED:
+
+    def matmul(A: np.ndarray, B: np.ndarray) -> np.ndarray:  # noqa: F811
+        return A @ B
+
+    def matvec(A: np.ndarray, x: np.ndarray) -> np.ndarray:  # noqa: F811
+        return A @ x
+
+    def tmatvec(A: np.ndarray, x: np.ndarray) -> np.ndarray:  # noqa: F811
+        return A.T @ x
+
+    def lu_solve(A: np.ndarray, B: np.ndarray) -> tuple[np.ndarray, bool]:  # noqa: F811
+        try:
+            return np.linalg.solve(A, B), True
+        except np.linalg.LinAlgError:
+            return B.copy(), False
+
+    def cholesky_solve(H: np.ndarray, g: np.ndarray) -> tuple[np.ndarray, bool]:  # noqa: F811
+        try:
+            L = np.linalg.cholesky(H)
+        except np.linalg.LinAlgError:
+            return np.zeros(H.shape[0]), False
+        return np.linalg.solve(L.T, np.linalg.solve(L, g)), True
+
+    def svd_thin(A: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:  # noqa: F811
+        U, sigma, Vt = np.linalg.svd(A, full_matrices=False)
+        return U, sigma, Vt
+
+    def singular_values(A: np.ndarray) -> np.ndarray:  # noqa: F811
+        return np.linalg.svd(A, compute_uv=False)

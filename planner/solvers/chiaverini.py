@@ -8,20 +8,19 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..kinematics import thin_svd
-from .common import Problem, damped_apply, primary_damped, variable_damping
+from ..kernels import kernel
+from ..kernels.linalg import matvec, svd_thin
+from .common import Problem, damped_apply, ee_damping, primary_damped
 
 
-def solve(problem: Problem) -> np.ndarray:
-    kin, s = problem.kin, problem.settings
-    dtheta_1 = primary_damped(problem)
-    if problem.J_ee.shape[0] == 0:
+@kernel
+def solve(problem: Problem, s) -> np.ndarray:
+    ee = problem.ee
+    dtheta_1 = primary_damped(problem, s)
+    if ee.J.shape[0] == 0:
         return dtheta_1
-    U, sigma, Vt = thin_svd(problem.J_ee)
-    lambda2 = s.damping_min**2 + variable_damping(
-        float(sigma[-1]), s.damping_epsilon_ee, s.damping_max_ee
-    )
-    dtheta_2 = damped_apply(U, sigma, Vt, problem.rate_ee, lambda2)
+    U, sigma, Vt = svd_thin(ee.J)
+    dtheta_2 = damped_apply(U, sigma, Vt, ee.rate, ee_damping(problem, s))
     if not problem.attitude_enabled:
         return dtheta_2
-    return dtheta_1 + kin.P @ dtheta_2
+    return dtheta_1 + matvec(problem.ff.P, dtheta_2)

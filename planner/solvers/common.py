@@ -1,112 +1,114 @@
-"""What every solver gets, and the damped inverses they share (method §8)."""
+"""What every solver gets, and the damped inverses they share (method: paper §3, ours §8).
+
+A :class:`Problem` holds one step's rows; every solver maps it to ``θ̇``. Damping by
+the smallest singular value: ``λ² = (1 − (σ_min/ε)²) λ_max²`` when ``σ_min < ε``,
+else 0 (Nakamura; Chiaverini 1997).
+"""
 
 from __future__ import annotations
 
 from typing import NamedTuple
 
 import numpy as np
-from scipy.linalg import lapack
 
-from ..kinematics import FreeFloatingKinematics, singular_values, thin_svd
-from ..types import PlannerSettings
+from ..constraints.rows import ConstraintRows
+from ..kernels import kernel
+from ..kernels.linalg import cholesky_solve, matmul, singular_values, tmatvec
+from ..kinematics import FreeFloating
+from ..tasks.task import TaskRows
+
+PINV_RCOND = 1e-12  # relative singular value below which a pseudo-inverse drops a direction
 
 
 class Problem(NamedTuple):
-    """One step's tasks as rows ``J θ̇ ≈ rate`` (drift already on the right side)."""
+    """One step's tasks and constraints as rows ``J θ̇ ≈ rate`` (drift on the right)."""
 
-    kin: FreeFloatingKinematics
-    settings: PlannerSettings
-    J_att: np.ndarray  # (3, n) attitude Jacobian J_b
-    rate_att: np.ndarray  # (3,) ω̃ − ω0 [rad/s]
-    attitude_enabled: bool
-    J_ee: np.ndarray  # (m, n) end-effector rows (m = 3 or 6; 0 when disabled)
-    rate_ee: np.ndarray  # (m,)
-    J_c: np.ndarray  # (k, n) active constraint rows
-    rate_c: np.ndarray  # (k,)
-    weight_c: np.ndarray  # (k,) w_c h_i of each active row
+    ff: FreeFloating
+    attitude: TaskRows  # J_b rows, ω̃ − ω0
+    ee: TaskRows  # end-effector rows (0, 3 or 6)
+    constraints: ConstraintRows  # active constraint rows and their weights w_c h
+    attitude_enabled: bool  # the law holds the attitude (ee-only never does)
 
 
+@kernel
 def variable_damping(sigma_min: float, epsilon: float, lambda_max: float) -> float:
-    """``λ² = (1 − (σ_min/ε)²) λ_max²`` below ``ε``, else 0 (method §8)."""
+    """``λ² = (1 − (σ_min/ε)²) λ_max²`` below ``ε``, else 0."""
     if sigma_min >= epsilon:
         return 0.0
     return (1.0 - (sigma_min / epsilon) ** 2) * lambda_max**2
 
 
-def damped_apply(
-    U: np.ndarray, sigma: np.ndarray, Vt: np.ndarray, rhs: np.ndarray, lambda2: float
-) -> np.ndarray:
-    """``J^# rhs`` with ``J^# = V diag(σ / (σ² + λ²)) Uᵀ`` (pure pseudo-inverse at λ = 0)."""
-    if lambda2 > 0.0:
-        inv = sigma / (sigma * sigma + lambda2)
-    elif float(sigma[-1]) > 0.0:
-        inv = 1.0 / sigma
-    else:  # exactly singular and undamped: drop the zero directions
-        inv = np.divide(1.0, sigma, out=np.zeros_like(sigma), where=sigma > 0.0)
-    return Vt.T @ (inv * (U.T @ rhs))
+@kernel
+def damped_apply(U, sigma, Vt, rhs, lambda2):
+    """``J^# rhs`` with ``J^# = V diag(σ / (σ² + λ²)) Uᵀ`` (pure pseudo-inverse at λ = 0,
+    zero directions dropped)."""
+    y = tmatvec(U, rhs)
+    for i in range(sigma.shape[0]):
+        if lambda2 > 0.0:
+            y[i] *= sigma[i] / (sigma[i] * sigma[i] + lambda2)
+        elif sigma[i] > 0.0:
+            y[i] /= sigma[i]
+        else:
+            y[i] = 0.0
+    return tmatvec(Vt, y)
 
 
-def pinv_apply(J: np.ndarray, rhs: np.ndarray, rcond: float = 1e-12) -> np.ndarray:
-    """Moore–Penrose ``J⁺ rhs``, undamped (for the baselines that use it)."""
-    if J.shape[0] == 0:
-        return np.zeros(J.shape[1])
-    U, sigma, Vt = thin_svd(J)
-    keep = sigma > rcond * max(float(sigma[0]), 1e-300)
-    inv = np.where(keep, 1.0 / np.where(keep, sigma, 1.0), 0.0)
-    return Vt.T @ (inv * (U.T @ rhs))
+@kernel
+def pinv_apply(U, sigma, Vt, rhs):
+    """Moore–Penrose ``J⁺ rhs`` from ``J``'s SVD, σ ≤ rcond·σ_max dropped (undamped)."""
+    y = tmatvec(U, rhs)
+    cut = PINV_RCOND * max(sigma[0], 1e-300)
+    for i in range(sigma.shape[0]):
+        y[i] = y[i] / sigma[i] if sigma[i] > cut else 0.0
+    return tmatvec(Vt, y)
 
 
-def primary_damped(problem: Problem) -> np.ndarray:
-    """``θ̇_1 = J_b^# (ω̃ − ω0)`` using the SVD computed with the kinematics."""
-    kin, s = problem.kin, problem.settings
+@kernel
+def primary_damped(problem: Problem, s) -> np.ndarray:
+    """``θ̇_1 = J_b^# (ω̃ − ω0)`` with variable damping (zero when the attitude is off)."""
+    ff = problem.ff
+    n = ff.P.shape[0]
     if not problem.attitude_enabled:
-        return np.zeros(problem.J_att.shape[1])
-    sigma = kin.J_b_sigma
-    lambda2 = variable_damping(float(sigma[-1]), s.damping_epsilon, s.damping_max)
-    return damped_apply(kin.J_b_U, sigma, kin.J_b_Vt, problem.rate_att, lambda2)
+        return np.zeros(n)
+    sigma = ff.J_b_sigma
+    lambda2 = variable_damping(sigma[-1], s.damping_epsilon, s.damping_max)
+    return damped_apply(ff.J_b_U, sigma, ff.J_b_Vt, problem.attitude.rate, lambda2)
 
 
-def ee_damping(problem: Problem) -> float:
-    """λ² for the end-effector rows, from their smallest singular value."""
-    s = problem.settings
-    if problem.J_ee.shape[0] == 0:
-        return 0.0
-    sigma = singular_values(problem.J_ee)
-    return variable_damping(float(sigma[-1]), s.damping_epsilon_ee, s.damping_max_ee)
+@kernel
+def ee_damping(problem: Problem, s) -> float:
+    """λ² of the secondary least squares: the floor plus the ee rows' variable damping."""
+    lambda2 = s.damping_min**2
+    J = problem.ee.J
+    if J.shape[0] > 0:
+        sigma = singular_values(J)
+        lambda2 += variable_damping(sigma[-1], s.damping_epsilon_ee, s.damping_max_ee)
+    return lambda2
 
 
-def solve_spd(H: np.ndarray, g: np.ndarray) -> np.ndarray:
-    """``H⁻¹ g`` for symmetric positive definite ``H`` (LAPACK ``dposv``)."""
-    _, x, info = lapack.dposv(H, g)
-    if info != 0:
-        raise np.linalg.LinAlgError(f"normal equations not positive definite (info={info})")
-    return x
+@kernel
+def accumulate(H, g, J, r, w) -> None:
+    """``H += Jᵗ W J``, ``g += Jᵗ W r`` with row weights ``w``."""
+    n = H.shape[0]
+    for i in range(J.shape[0]):
+        for a in range(n):
+            ja = w[i] * J[i, a]
+            g[a] += ja * r[i]
+            for b in range(n):
+                H[a, b] += ja * J[i, b]
 
 
-def weighted_least_squares(
-    blocks: list[tuple[np.ndarray, np.ndarray, np.ndarray | float]],
-    n: int,
-    lambda2: float,
-    H_extra: np.ndarray | None = None,
-) -> np.ndarray:
-    """``argmin Σ w ‖J θ̇ − r‖² + λ² ‖θ̇‖² + θ̇ᵀ H_extra θ̇`` over blocks ``(J, r, w)``.
-
-    ``w`` is a scalar or one weight per row; ``H_extra`` a PSD (n, n) quadratic penalty.
-    """
-    H = np.zeros((n, n)) if H_extra is None else H_extra.copy()
-    g = np.zeros(n)
-    for J, r, w in blocks:
-        if J.shape[0] == 0:
-            continue
-        Jw = J * w if np.isscalar(w) else J * np.asarray(w)[:, None]
-        H += Jw.T @ J
-        g += Jw.T @ r
-    H.flat[:: n + 1] += lambda2
-    return solve_spd(H, g)
+@kernel
+def solve_normal(H, g, lambda2):
+    """``(H + λ² I)⁻¹ g`` by Cholesky (NaN when not positive definite: the step reports it)."""
+    n = H.shape[0]
+    for a in range(n):
+        H[a, a] += lambda2
+    x, ok = cholesky_solve(H, g)
+    return x if ok else np.full(n, np.nan)
 
 
-def secondary_blocks(
-    problem: Problem, rate_ee: np.ndarray, rate_c: np.ndarray
-) -> list[tuple[np.ndarray, np.ndarray, np.ndarray | float]]:
-    """End-effector and activated-constraint blocks of the non-strict least squares."""
-    return [(problem.J_ee, rate_ee, 1.0), (problem.J_c, rate_c, problem.weight_c)]
+@kernel
+def singular_values_of_product(A, B) -> np.ndarray:
+    """Singular values of ``A B``."""
+    return singular_values(matmul(A, B))

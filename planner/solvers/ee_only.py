@@ -7,11 +7,16 @@ from __future__ import annotations
 
 import numpy as np
 
-from .common import Problem, ee_damping, secondary_blocks, weighted_least_squares
+from ..kernels import kernel
+from .common import Problem, accumulate, ee_damping, solve_normal
 
 
-def solve(problem: Problem) -> np.ndarray:
-    s = problem.settings
-    n = problem.kin.P.shape[0]
-    blocks = secondary_blocks(problem, problem.rate_ee, problem.rate_c)
-    return weighted_least_squares(blocks, n, s.damping_min**2 + ee_damping(problem))
+@kernel
+def solve(problem: Problem, s) -> np.ndarray:
+    ee, c = problem.ee, problem.constraints
+    n = problem.ff.P.shape[0]
+    H = np.zeros((n, n))
+    g = np.zeros(n)
+    accumulate(H, g, ee.J, ee.rate, np.ones(ee.J.shape[0]))
+    accumulate(H, g, c.J, c.rate, c.weight)
+    return solve_normal(H, g, ee_damping(problem, s))

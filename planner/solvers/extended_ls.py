@@ -9,17 +9,18 @@ from __future__ import annotations
 
 import numpy as np
 
-from .common import Problem, ee_damping, weighted_least_squares
+from ..kernels import kernel
+from .common import Problem, accumulate, ee_damping, solve_normal
 
 
-def solve(problem: Problem) -> np.ndarray:
-    s = problem.settings
-    blocks: list[tuple[np.ndarray, np.ndarray, np.ndarray | float]] = []
+@kernel
+def solve(problem: Problem, s) -> np.ndarray:
+    att, ee, c = problem.attitude, problem.ee, problem.constraints
+    n = problem.ff.P.shape[0]
+    H = np.zeros((n, n))
+    g = np.zeros(n)
     if problem.attitude_enabled:
-        blocks.append((problem.J_att, problem.rate_att, 1.0))
-    blocks += [
-        (problem.J_ee, problem.rate_ee, 1.0),
-        (problem.J_c, problem.rate_c, problem.weight_c),
-    ]
-    n = problem.kin.P.shape[0]
-    return weighted_least_squares(blocks, n, s.damping_min**2 + ee_damping(problem))
+        accumulate(H, g, att.J, att.rate, np.ones(att.J.shape[0]))
+    accumulate(H, g, ee.J, ee.rate, np.ones(ee.J.shape[0]))
+    accumulate(H, g, c.J, c.rate, c.weight)
+    return solve_normal(H, g, ee_damping(problem, s))

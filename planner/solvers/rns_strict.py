@@ -9,18 +9,22 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..kernels import kernel
+from ..kernels.linalg import matmul, matvec, svd_thin
 from .common import Problem, pinv_apply
 
 
-def solve(problem: Problem) -> np.ndarray:
-    kin = problem.kin
-    n = kin.P.shape[0]
+@kernel
+def solve(problem: Problem, s) -> np.ndarray:
+    ff, ee = problem.ff, problem.ee
+    n = ff.P.shape[0]
+    P = ff.P
+    dtheta_1 = np.zeros(n)
     if problem.attitude_enabled:
-        dtheta_1 = pinv_apply(problem.J_att, problem.rate_att)
-        P = kin.P
+        dtheta_1 = pinv_apply(ff.J_b_U, ff.J_b_sigma, ff.J_b_Vt, problem.attitude.rate)
     else:
-        dtheta_1, P = np.zeros(n), np.eye(n)
-    if problem.J_ee.shape[0] == 0:
+        P = np.eye(n)
+    if ee.J.shape[0] == 0:
         return dtheta_1
-    residual = problem.rate_ee - problem.J_ee @ dtheta_1
-    return dtheta_1 + pinv_apply(problem.J_ee @ P, residual)
+    U, sigma, Vt = svd_thin(matmul(ee.J, P))
+    return dtheta_1 + pinv_apply(U, sigma, Vt, ee.rate - matvec(ee.J, dtheta_1))

@@ -1,26 +1,33 @@
-"""Primary task: hold (or reach) the desired base attitude."""
+"""Primary task: hold (or reach) the desired base attitude.
+
+``ω̃ = ω_ref + K_b e_att`` with ``e_att = log(R_des R_baseᵀ)`` (world frame), clipped
+to ``attitude_max_rate``; rows ``J_b θ̇ ≈ ω̃ − ω_0`` (paper Eq. 1, closed loop ours).
+"""
 
 from __future__ import annotations
 
 import numpy as np
-import pinocchio as pin
 
-from .task import Task, TaskCommand, TaskContext, clip_norm
+from ..kernels import kernel
+from ..kernels.frames import log3
+from ..kernels.linalg import matmul
+from .task import TaskRows, clip_norm
 
 
-class BaseAttitudeTask(Task):
-    """Base attitude: ``ω̃ = ω_ref + K_b e_att``, ``e_att = log(R_des R_baseᵀ)`` (world)."""
+@kernel
+def compute_error(R_world_base: np.ndarray, R_des: np.ndarray) -> np.ndarray:
+    """(3,) rotation vector from the base attitude to the desired one, world [rad]."""
+    return log3(matmul(R_des, np.ascontiguousarray(R_world_base.T)))
 
-    def compute_error(self, ctx: TaskContext) -> np.ndarray:
-        R_world_base = ctx.kin.T_world_base.rotation
-        return pin.log3(ctx.targets.R_world_base @ R_world_base.T)  # [rad]
 
-    def compute_jacobian(self, ctx: TaskContext) -> np.ndarray:
-        return ctx.kin.J_b  # (3, n)
+@kernel
+def compute_jacobian(ff) -> np.ndarray:
+    """(3, n) ``J_b``: base angular velocity per joint velocity."""
+    return ff.J_b
 
-    def command(self, ctx: TaskContext) -> TaskCommand:
-        s = ctx.settings
-        error = self.compute_error(ctx)
-        omega_cmd = ctx.targets.omega_ref_world + s.attitude_gain * error  # [rad/s]
-        omega_cmd = clip_norm(omega_cmd, s.attitude_max_rate)
-        return TaskCommand(ctx.kin.J_b, omega_cmd - ctx.kin.omega_base0_world, error)
+
+@kernel
+def command(ff, R_world_base, R_des, omega_ref, s) -> TaskRows:
+    error = compute_error(R_world_base, R_des)
+    omega_cmd = clip_norm(omega_ref + s.attitude_gain * error, s.attitude_max_rate)  # [rad/s]
+    return TaskRows(compute_jacobian(ff), omega_cmd - ff.omega_base0_world, error)

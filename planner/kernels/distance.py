@@ -1,12 +1,10 @@
-"""Compiled geometry: forward kinematics, ``log3`` and a conservative clearance broad phase.
+"""Compiled clearance distances: a conservative broad phase and closed forms.
 
-Forward kinematics is the standard recursion ``ᵒMᵢ = ᵒMₚ · placementᵢ · exp(Sᵢ θᵢ)``
-with a free-flyer root; it is checked against pinocchio's ``data.oMi`` in
-``tests/test_kernels.py``. The broad phase bounds each collision pair's distance from
-below with simple proxies (a capsule around a cylinder, a sphere around anything
-else, the exact box for boxes), so only pairs that may be inside their buffer get an
-exact distance: closed form for sphere pairs, GJK (:mod:`.gjk`) for other primitives,
-coal for the rest and for overlaps. No pair that could be active is skipped.
+The broad phase bounds each collision pair's distance from below with simple proxies
+(a capsule around a cylinder, capsule or mesh, a sphere around anything else, the
+exact box for boxes), so only pairs that may be inside their buffer get an exact
+distance: closed form for sphere pairs, GJK (:mod:`.gjk`) for other primitives, coal
+for the rest and for overlaps. No pair that could be active is skipped (tested).
 """
 
 from __future__ import annotations
@@ -19,151 +17,7 @@ from . import kernel
 from .gjk import SHAPE_BOX, SHAPE_CAPSULE, SHAPE_CYLINDER, SHAPE_OTHER, SHAPE_SPHERE, gjk_distance
 
 GJK_TOLERANCE = 1e-10  # [m] duality gap at which GJK stops (coal's is set to the same)
-# joint kinds (``JointTable.kind``)
-ROOT, REVOLUTE, PRISMATIC, CONTINUOUS = 0, 1, 2, 3
 GOLDEN_BRACKET = 1e-4  # [m] golden-section search stops at this bracket (bound loosened by it)
-
-
-@kernel
-def rotation_about(axis: np.ndarray, c: float, s: float, R: np.ndarray) -> None:
-    """Rodrigues into ``R``: the rotation (cosine ``c``, sine ``s``) about unit ``axis``."""
-    x, y, z = axis[0], axis[1], axis[2]
-    t = 1.0 - c
-    R[0, 0] = c + t * x * x
-    R[0, 1] = t * x * y - s * z
-    R[0, 2] = t * x * z + s * y
-    R[1, 0] = t * x * y + s * z
-    R[1, 1] = c + t * y * y
-    R[1, 2] = t * y * z - s * x
-    R[2, 0] = t * x * z - s * y
-    R[2, 1] = t * y * z + s * x
-    R[2, 2] = c + t * z * z
-
-
-@kernel
-def quaternion_matrix(x: float, y: float, z: float, w: float, R: np.ndarray) -> None:
-    """Rotation matrix of the unit quaternion ``(x, y, z, w)`` (pinocchio's order) into ``R``."""
-    R[0, 0] = 1.0 - 2.0 * (y * y + z * z)
-    R[0, 1] = 2.0 * (x * y - z * w)
-    R[0, 2] = 2.0 * (x * z + y * w)
-    R[1, 0] = 2.0 * (x * y + z * w)
-    R[1, 1] = 1.0 - 2.0 * (x * x + z * z)
-    R[1, 2] = 2.0 * (y * z - x * w)
-    R[2, 0] = 2.0 * (x * z - y * w)
-    R[2, 1] = 2.0 * (y * z + x * w)
-    R[2, 2] = 1.0 - 2.0 * (x * x + y * y)
-
-
-@kernel
-def forward_kinematics(
-    q: np.ndarray,
-    parent: np.ndarray,
-    kind: np.ndarray,
-    idx_q: np.ndarray,
-    axis: np.ndarray,
-    R_parent_joint: np.ndarray,
-    p_parent_joint: np.ndarray,
-) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """``(R_world_joint, p_world_joint, θ)`` of every joint (index 0: the world).
-
-    ``θ`` has one entry per joint (root and world: 0); continuous joints read their
-    angle from ``(cos, sin)`` in ``q``.
-    """
-    nj = parent.shape[0]
-    R_w = np.empty((nj, 3, 3))
-    p_w = np.zeros((nj, 3))
-    theta = np.zeros(nj)
-    forward_kinematics_into(
-        q, parent, kind, idx_q, axis, R_parent_joint, p_parent_joint, R_w, p_w, theta
-    )
-    return R_w, p_w, theta
-
-
-@kernel
-def forward_kinematics_into(
-    q, parent, kind, idx_q, axis, R_parent_joint, p_parent_joint, R_w, p_w, theta
-) -> None:
-    """:func:`forward_kinematics` into preallocated ``R_w (nj, 3, 3)``, ``p_w``, ``θ``."""
-    nj = parent.shape[0]
-    p_w[0] = 0.0
-    theta[:] = 0.0
-    R_loc = np.empty((3, 3))
-    p_loc = np.empty(3)
-    Rj = np.empty((3, 3))
-    for i in range(3):
-        for k in range(3):
-            R_w[0, i, k] = 1.0 if i == k else 0.0
-    for j in range(1, nj):
-        k = kind[j]
-        iq = idx_q[j]
-        p_loc[:] = 0.0
-        if k == ROOT:
-            p_loc[0], p_loc[1], p_loc[2] = q[iq], q[iq + 1], q[iq + 2]
-            quaternion_matrix(q[iq + 3], q[iq + 4], q[iq + 5], q[iq + 6], R_loc)
-        elif k == REVOLUTE:
-            theta[j] = q[iq]
-            rotation_about(axis[j], math.cos(q[iq]), math.sin(q[iq]), R_loc)
-        elif k == CONTINUOUS:
-            c, s = q[iq], q[iq + 1]
-            theta[j] = math.atan2(s, c)
-            norm = math.sqrt(c * c + s * s)
-            rotation_about(axis[j], c / norm, s / norm, R_loc)
-        else:  # PRISMATIC
-            theta[j] = q[iq]
-            for a in range(3):
-                p_loc[a] = axis[j, a] * q[iq]
-            for a in range(3):
-                for b in range(3):
-                    R_loc[a, b] = 1.0 if a == b else 0.0
-        par = parent[j]
-        # R_j = R_par · R_pj;  p = p_par + R_par p_pj + R_j p_loc;  R_w[j] = R_j · R_loc
-        for a in range(3):
-            for b in range(3):
-                acc = 0.0
-                for c in range(3):
-                    acc += R_w[par, a, c] * R_parent_joint[j, c, b]
-                Rj[a, b] = acc
-        for a in range(3):
-            acc = p_w[par, a]
-            for c in range(3):
-                acc += R_w[par, a, c] * p_parent_joint[j, c] + Rj[a, c] * p_loc[c]
-            p_w[j, a] = acc
-            for b in range(3):
-                acc = 0.0
-                for c in range(3):
-                    acc += Rj[a, c] * R_loc[c, b]
-                R_w[j, a, b] = acc
-
-
-@kernel
-def log3(R: np.ndarray) -> np.ndarray:
-    """Rotation vector ``ω`` with ``exp(ω^) = R``, ``‖ω‖ ∈ [0, π]`` (accurate near 0 and π)."""
-    w = np.empty(3)
-    w[0] = R[2, 1] - R[1, 2]
-    w[1] = R[0, 2] - R[2, 0]
-    w[2] = R[1, 0] - R[0, 1]
-    c = 0.5 * (R[0, 0] + R[1, 1] + R[2, 2] - 1.0)
-    s = 0.5 * math.sqrt(w[0] * w[0] + w[1] * w[1] + w[2] * w[2])
-    angle = math.atan2(s, c)
-    if angle < 1e-4:  # θ/(2 sin θ) = ½ (1 + θ²/6 + 7θ⁴/360) + O(θ⁶)
-        a2 = angle * angle
-        return w * (0.5 * (1.0 + a2 / 6.0 + 7.0 * a2 * a2 / 360.0))
-    if angle < math.pi - 1e-3:
-        return w * (angle / (2.0 * s))
-    # Near π the skew part vanishes: the axis comes from the symmetric part.
-    axis = np.empty(3)
-    k = 0
-    for i in range(1, 3):
-        if R[i, i] > R[k, k]:
-            k = i
-    axis[k] = math.sqrt(max(0.0, (R[k, k] - c) / (1.0 - c)))
-    for i in range(3):
-        if i != k:
-            axis[i] = (R[i, k] + R[k, i]) / (2.0 * (1.0 - c) * axis[k])
-    norm = math.sqrt(axis[0] ** 2 + axis[1] ** 2 + axis[2] ** 2)
-    if axis[0] * w[0] + axis[1] * w[1] + axis[2] * w[2] < 0.0:
-        norm = -norm
-    return axis * (angle / norm)
 
 
 @kernel
@@ -331,27 +185,17 @@ def sphere_distance(
 
 @kernel
 def clearance_distances(
+    t,
     R_w: np.ndarray,
     p_w: np.ndarray,
-    shape_joint: np.ndarray,
-    shape_R: np.ndarray,
-    shape_p: np.ndarray,
-    shape_kind: np.ndarray,
-    shape_size: np.ndarray,
-    pair_first: np.ndarray,
-    pair_second: np.ndarray,
-    proxy_a: np.ndarray,
-    proxy_b: np.ndarray,
-    a_size: np.ndarray,
-    b_box: np.ndarray,
-    b_size: np.ndarray,
-    obstacle: int,
-    use_gjk: bool,
     obstacle_center: np.ndarray,
     obstacle_radius: float,
     threshold: float,
     gjk_guess: np.ndarray,
-):
+    distance: np.ndarray,
+    witness: np.ndarray,
+    needs_exact: np.ndarray,
+) -> int:
     """Pair distances [m], witnesses and which pairs still need an exact query (coal).
 
     Pairs with a sphere on one side and a sphere, box, cylinder or capsule on the other
@@ -361,13 +205,18 @@ def clearance_distances(
     ``b_size[k]``) or a sphere (radius ``b_size[k, 0]``); if the bound is below
     ``threshold`` the pair's exact distance comes from GJK (``use_gjk``, primitives
     only, warm-started from ``gjk_guess[k]``) or, failing that, is flagged for coal.
-    Returns ``(distance, witness (m, 9), needs_exact)``; witness rows hold the first
-    body's point, the second's, and the unit normal first → second (coal's convention).
+    Fills ``distance (m,)``, ``witness (m, 9)`` and ``needs_exact (m,)`` and returns how
+    many pairs need coal; witness rows hold the first body's point, the second's, and
+    the unit normal first → second (coal's convention). ``t``: the robot's tables
+    (:class:`planner.tables.RobotTables`).
     """
+    shape_joint, shape_R, shape_p, shape_kind = t.shape_joint, t.shape_R, t.shape_p, t.shape_kind
+    shape_size, pair_first, pair_second = t.shape_size, t.pair_first, t.pair_second
+    proxy_a, proxy_b, a_size, b_box, b_size = t.proxy_a, t.proxy_b, t.a_size, t.b_box, t.b_size
+    obstacle, use_gjk = t.obstacle, t.use_gjk
     m = proxy_a.shape[0]
-    distance = np.empty(m)
-    witness = np.zeros((m, 9))
-    needs_exact = np.zeros(m, dtype=np.bool_)
+    witness[:] = 0.0
+    needs_exact[:] = False
     ng = shape_joint.shape[0]
     centers = np.empty((ng, 3))  # proxy centres
     rotations = np.empty((ng, 3, 3))
@@ -438,66 +287,8 @@ def clearance_distances(
                     distance[k] = d
                     continue
             needs_exact[k] = True
-    return distance, witness, needs_exact
-
-
-@kernel
-def forward(
-    q,
-    obstacle_center,
-    obstacle_radius,
-    threshold,
-    gjk_guess,
-    parent,
-    kind,
-    idx_q,
-    axis,
-    R_parent_joint,
-    p_parent_joint,
-    shape_joint,
-    shape_R,
-    shape_p,
-    shape_kind,
-    shape_size,
-    pair_first,
-    pair_second,
-    proxy_a,
-    proxy_b,
-    a_size,
-    b_box,
-    b_size,
-    obstacle,
-    use_gjk,
-):
-    """Joint poses and coordinates, and the clearance distances, in one call.
-
-    Returns ``(R_world_joint, p_world_joint, θ per joint, distance, witness,
-    needs_exact, number needing exact)`` (see :func:`clearance_distances`). The
-    arguments after ``gjk_guess`` are the robot's static tables (planner.compiled).
-    """
-    R_w, p_w, theta = forward_kinematics(
-        q, parent, kind, idx_q, axis, R_parent_joint, p_parent_joint
-    )
-    distance, witness, needs_exact = clearance_distances(
-        R_w,
-        p_w,
-        shape_joint,
-        shape_R,
-        shape_p,
-        shape_kind,
-        shape_size,
-        pair_first,
-        pair_second,
-        proxy_a,
-        proxy_b,
-        a_size,
-        b_box,
-        b_size,
-        obstacle,
-        use_gjk,
-        obstacle_center,
-        obstacle_radius,
-        threshold,
-        gjk_guess,
-    )
-    return R_w, p_w, theta, distance, witness, needs_exact, int(needs_exact.sum())
+    count = 0
+    for k in range(m):
+        if needs_exact[k]:
+            count += 1
+    return count
