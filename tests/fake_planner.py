@@ -105,6 +105,11 @@ class FakePlanner:
             hard_stage_engaged=False,
             hard_stage_attitude_exact=True,
             solver=s.solver,
+            p_world_ee=kin.T_world_ee.translation.copy(),
+            R_world_ee=kin.T_world_ee.rotation.copy(),
+            p_world_joints=np.array(  # compute_kinematics left the joint placements here
+                [self.robot.data.oMi[j].translation for j in range(2, self.robot.n + 2)]
+            ),
         )
 
     def teaching(self, q: np.ndarray) -> FakeTeaching:
@@ -128,8 +133,8 @@ def in_process_sandbox(robot, factory=fake_factory, **options):
     Defaults: the fake planner, 200 Hz, no real-time priority; ``options`` override.
     The caller stops it.
     """
-    from space_teleop.app.headless import free_port
-    from space_teleop.app.server import Sandbox
+    from space_teleop.app.sandbox import Sandbox
+    from space_teleop.app.sandbox.net import free_port
 
     settings = {"rate": 200.0, "isolate": False, "realtime": False, **options}
     return Sandbox(robot, port=free_port(), planner_factory=factory, **settings).start()

@@ -16,8 +16,6 @@ from fake_planner import in_process_sandbox
 from viser import _messages
 from ws_client import WsClient, wait_until
 
-from space_teleop.app.gui import SandboxGui
-
 PATHS = ("../../etc/passwd", "/etc/passwd", "file:///etc/passwd", "/tmp/space-teleop-pwned")
 AUDITED = ("open", "os.", "shutil.", "subprocess.", "socket.connect", "urllib.")
 
@@ -46,7 +44,7 @@ def _input_handles(sandbox):
 
 def test_no_gui_element_can_carry_a_file_or_a_path(sandbox):
     """Only sliders, checkboxes, dropdowns, number vectors and button groups: no upload
-    button, no text field; every callback is one of SandboxGui's."""
+    button, no text field; every callback is the sandbox's own (guarded by its ClientGate)."""
     kinds = {type(h).__name__ for h in _input_handles(sandbox)}
     allowed = {
         "GuiSliderHandle",
@@ -59,9 +57,10 @@ def test_no_gui_element_can_carry_a_file_or_a_path(sandbox):
     assert kinds <= allowed, kinds - allowed
     for handle in _input_handles(sandbox):
         for cb in handle._impl.update_cb:
-            owner = getattr(cb, "__self__", None)
+            module = getattr(cb, "__module__", "") or ""
             qualname = getattr(cb, "__qualname__", "")
-            assert isinstance(owner, SandboxGui) or qualname.startswith("SandboxGui."), cb
+            assert module == "space_teleop.app.sandbox.gate", cb
+            assert qualname.startswith("ClientGate.on."), cb
 
 
 def _crafted_session(sandbox) -> None:

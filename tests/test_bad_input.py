@@ -22,8 +22,8 @@ from ws_client import WsClient, wait_until
 
 from space_teleop.app.errors import AppError
 from space_teleop.app.loop import SETTING_RANGES, ControlLoop
+from space_teleop.app.sandbox import Sandbox
 from space_teleop.app.scenarios import ScenarioError, load_scenario
-from space_teleop.app.server import Sandbox
 from space_teleop.planner.errors import (
     InvalidJointRange,
     InvalidSetting,

@@ -1,4 +1,4 @@
-"""The batch runner (app/batch.py) against the ControlLoop: the same trace, step for step."""
+"""The batch runner (app/headless/batch.py) against the ControlLoop: the same trace, per step."""
 
 from __future__ import annotations
 
@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 
 from space_teleop.app.errors import AppError
+from space_teleop.app.headless.simulate import run_scenario
 from space_teleop.app.scenarios import BUILTIN, load_scenario
-from space_teleop.app.simulate import run_scenario
 
 
 @pytest.mark.parametrize("name", BUILTIN)
@@ -65,7 +65,7 @@ def test_unknown_engine_is_refused(space_robot):
 
 def test_planner_failure_is_one_clear_error(space_robot, monkeypatch):
     """As with the loop engine, a planner exception ends the run with the step named."""
-    from space_teleop.app import batch
+    from space_teleop.app.headless import batch
 
     def broken(self, q, targets, dt, activation_override=None):
         raise RuntimeError("singular normal equations")
@@ -77,7 +77,7 @@ def test_planner_failure_is_one_clear_error(space_robot, monkeypatch):
 
 def test_long_runs_load_targets_chunk_by_chunk(space_robot):
     """A run longer than one chunk (CHUNK steps) gives the same trace as the loop."""
-    from space_teleop.app import batch
+    from space_teleop.app.headless import batch
 
     scenario = load_scenario("circle")
     steps = batch.CHUNK + 700

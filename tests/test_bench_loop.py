@@ -1,7 +1,7 @@
 """The loop benchmark runs end to end with browsers attached (functional facts only).
 
 The figures themselves (rate within 2 % of target, longest stall) depend on the machine
-and are reported by ``python -m space_teleop.app.bench_loop``, not asserted here.
+and are reported by ``space-teleop bench loop``, not asserted here.
 """
 
 from __future__ import annotations
@@ -13,7 +13,8 @@ import sys
 
 def test_bench_with_three_clients_reports_its_figures() -> None:
     proc = subprocess.run(
-        [sys.executable, "-m", "space_teleop.app.bench_loop", "--clients", "3", "--seconds", "2"],
+        [sys.executable, "-m", "space_teleop.app.cli", "bench", "loop", "--clients", "3"]
+        + ["--seconds", "2"],
         capture_output=True,
         text=True,
         timeout=240,

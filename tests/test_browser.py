@@ -15,8 +15,9 @@ import numpy as np
 import playwright.sync_api as playwright_sync
 import pytest
 
-from space_teleop.app.headless import CHROMIUM, CHROMIUM_ARGS, free_port
-from space_teleop.app.server import Sandbox
+from space_teleop.app.bench.browser import CHROMIUM, CHROMIUM_ARGS
+from space_teleop.app.sandbox import Sandbox
+from space_teleop.app.sandbox.net import free_port
 from space_teleop.planner.model import RobotModel
 
 SCREENSHOT = Path(__file__).resolve().parents[1] / "static" / "screenshot.png"
@@ -82,12 +83,12 @@ def test_robot_renders(sandbox: Sandbox, page) -> None:
     SCREENSHOT.parent.mkdir(exist_ok=True)
     SCREENSHOT.write_bytes(with_robot)
     assert sandbox.gui is not None
-    sandbox.gui.urdf_vis.show_visual = False
+    sandbox.gui.scene.urdf_vis.show_visual = False
     try:
         time.sleep(1.5)
         without_robot = page.screenshot()
     finally:
-        sandbox.gui.urdf_vis.show_visual = True
+        sandbox.gui.scene.urdf_vis.show_visual = True
     a = Image.open(io.BytesIO(with_robot)).convert("RGB")
     b = Image.open(io.BytesIO(without_robot)).convert("RGB")
     diff = np.asarray(ImageChops.difference(a, b)).max(axis=2)

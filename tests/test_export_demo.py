@@ -11,9 +11,10 @@ from pathlib import Path
 
 import pytest
 
+from space_teleop.app.bench.browser import CHROMIUM, CHROMIUM_ARGS
 from space_teleop.app.cli import main
-from space_teleop.app.export_demo import RECORDING
-from space_teleop.app.headless import CHROMIUM, CHROMIUM_ARGS, free_port
+from space_teleop.app.headless.export_demo import RECORDING
+from space_teleop.app.sandbox.net import free_port
 
 COMMITTED = Path(__file__).resolve().parents[1] / "static" / "demo"
 

@@ -10,7 +10,7 @@ from fake_planner import FakePlanner, fake_factory
 
 from space_teleop.app.errors import AppError, LoopError
 from space_teleop.app.loop import ControlLoop, LoopStats
-from space_teleop.app.presets import PRESET_NAMES, make_preset
+from space_teleop.app.loop.presets import PRESET_NAMES, make_preset
 from space_teleop.planner.errors import (
     InvalidJointRange,
     InvalidSetting,
@@ -209,7 +209,7 @@ def test_real_planner_in_the_loop(space_robot: RobotModel) -> None:
 
 
 def test_loop_process_runs_the_same_loop_in_a_child(space_robot: RobotModel) -> None:
-    from space_teleop.app.loop_process import LoopProcess
+    from space_teleop.app.loop.process import LoopProcess
 
     loop = LoopProcess(space_robot, planner_factory=fake_factory)
     with pytest.raises(LoopError, match="not running"):

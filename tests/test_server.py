@@ -15,9 +15,10 @@ from fake_planner import fake_factory
 
 from space_teleop.app.cli import build_parser
 from space_teleop.app.errors import AppError, PortInUse
-from space_teleop.app.gui import Roles
-from space_teleop.app.headless import free_port
-from space_teleop.app.server import Sandbox, add_arguments, check_port_free, load_robot
+from space_teleop.app.options import add_robot_options, load_robot
+from space_teleop.app.sandbox import Sandbox
+from space_teleop.app.sandbox.net import check_port_free, free_port
+from space_teleop.app.sandbox.roles import Roles
 from space_teleop.planner.model import RobotModel
 
 
@@ -80,7 +81,7 @@ def test_loop_runs_and_publishes(sandbox: Sandbox) -> None:
     time.sleep(0.5)
     stats = sandbox.loop.stats()
     assert stats.steps > 100
-    assert sandbox.gui is not None and sandbox.gui._publish_count > 3
+    assert sandbox.gui is not None and sandbox.gui.publisher.count > 3
     assert "achieved" in sandbox.gui.loop_stats.content
     assert sandbox.gui.status.content.startswith("**t =")
 
@@ -91,7 +92,7 @@ def test_bad_options_are_app_errors(space_robot: RobotModel) -> None:
     with pytest.raises(AppError, match="algorithm"):
         Sandbox(space_robot, algorithm="nope", planner_factory=fake_factory)
     parser = argparse.ArgumentParser()
-    add_arguments(parser)
+    add_robot_options(parser)
     with pytest.raises(AppError, match="--ee-frame"):
         load_robot(parser.parse_args(["--robot", "x.urdf"]))
     with pytest.raises(AppError, match="--robot"):
@@ -142,10 +143,10 @@ def test_disconnect_mid_drag_leaves_targets_in_place(sandbox: Sandbox) -> None:
     client = SimpleNamespace(client_id=42)
     sandbox.roles.add(42)
     goal = sandbox.loop.snapshot.targets.p_world_ee + [0.0, 0.03, 0.0]
-    gui._dragging["ee"] = 42  # drag started ...
+    gui.scene.dragging["ee"] = 42  # drag started ...
     sandbox.loop.update_targets(p_world_ee=goal)  # ... moved the target ...
     gui._on_disconnect(client)  # ... and the browser vanished
-    assert "ee" not in gui._dragging
+    assert "ee" not in gui.scene.dragging
     assert 42 not in sandbox.roles.clients
     time.sleep(0.3)
     snap = sandbox.loop.snapshot

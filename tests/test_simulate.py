@@ -11,9 +11,9 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from space_teleop.app import simulate
 from space_teleop.app.cli import main
-from space_teleop.app.trace import read_csv
+from space_teleop.app.headless import output, simulate
+from space_teleop.app.headless.trace import read_csv
 
 SCENARIO = {
     "name": "short",
@@ -182,12 +182,12 @@ def test_failed_run_leaves_nothing_that_looks_complete(tmp_path: Path, monkeypat
 
 def test_progress_line(monkeypatch):
     err = io.StringIO()
-    monkeypatch.setattr(simulate.sys, "stderr", err)
-    bar = simulate.Progress("run", 100, enabled=True)
+    monkeypatch.setattr(output.sys, "stderr", err)
+    bar = output.Progress("run", 100, enabled=True)
     bar.update(100)
     bar.close()
     assert err.getvalue().startswith("\rrun [") and "100.0%" in err.getvalue()
-    quiet = simulate.Progress("run", 100)  # stderr is not a terminal here: silent
+    quiet = output.Progress("run", 100)  # stderr is not a terminal here: silent
     quiet.update(50)
     quiet.close()
     assert err.getvalue().count("run [") == 1

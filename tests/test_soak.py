@@ -1,14 +1,14 @@
 """The soak run, short: random wander, range changes and solver switches, checked per step.
 
-The full run is ``python -m space_teleop.app.soak --hours 1`` (figures in the README).
+The full run is ``space-teleop bench soak --hours 1`` (figures in the README).
 """
 
 from __future__ import annotations
 
 import pytest
 
-from space_teleop.app import soak
-from space_teleop.app.soak import SoakReport, run_soak
+from space_teleop.app.bench import soak
+from space_teleop.app.bench.soak import SoakReport, run_soak
 
 
 @pytest.fixture(scope="module")

@@ -1,7 +1,6 @@
-"""Headless throughput of ``simulate``: the six built-in scenarios with one solver at 1 kHz.
-
-Run as ``python -m space_teleop.app.bench_simulate [--duration S] [--algorithm NAME]
-[--engine auto|loop|batch]``. Each run is exactly what ``simulate`` does (the chosen
+"""``space-teleop bench simulate``: headless throughput of ``simulate``, the six built-in
+scenarios with one solver at 1 kHz (``[--duration S] [--algorithm NAME]
+[--engine auto|loop|batch]``). Each run is exactly what ``simulate`` does (the chosen
 engine + trace recording, no plots or recording); the figure is simulated time / wall
 time, wall time including the precomputed target table. The target is ≥ 20× real time
 at 1 kHz (≤ 50 µs per step). The planner figure is the median of the steps that ran
@@ -13,26 +12,31 @@ from __future__ import annotations
 
 import argparse
 import json
-import sys
 
 import numpy as np
 
-from space_teleop.planner.model import default_robot
-from space_teleop.planner.planner import SOLVER_NAMES
+from ..headless.simulate import ENGINES, run_scenario
+from ..options import (
+    add_algorithm_option,
+    add_duration_option,
+    add_rate_option,
+    add_robot_options,
+    load_robot,
+)
+from ..scenarios import BUILTIN, load_scenario
 
-from .scenarios import BUILTIN, load_scenario
-from .simulate import ENGINES, run_scenario
 
-
-def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--algorithm", default="hybrid", choices=SOLVER_NAMES)
-    parser.add_argument("--rate", type=float, default=1000.0, help="[Hz]")
-    parser.add_argument("--duration", type=float, help="[s] per scenario (default: full)")
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    add_algorithm_option(parser)
+    add_rate_option(parser)
+    add_duration_option(parser, "[s] per scenario (default: full)")
     parser.add_argument("--engine", default="auto", choices=ENGINES)
     parser.add_argument("--json", action="store_true", help="print one JSON object")
-    args = parser.parse_args(argv)
-    robot = default_robot()
+    add_robot_options(parser)
+
+
+def run(args: argparse.Namespace) -> int:
+    robot = load_robot(args)
     rows = []
     for name in BUILTIN:
         scenario = load_scenario(name)
@@ -80,7 +84,3 @@ def main(argv: list[str] | None = None) -> int:
             f"real time at {args.rate:g} Hz with {args.algorithm}; {verdict} the 20× target"
         )
     return 0
-
-
-if __name__ == "__main__":
-    sys.exit(main())

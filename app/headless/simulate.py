@@ -1,14 +1,13 @@
 """``space-teleop simulate``: run a scenario headless and write trace, summary, plots, recording.
 
-Two engines run the same steps. ``loop`` goes through :class:`~.loop.ControlLoop`
+Two engines run the same steps. ``loop`` goes through :class:`~..loop.ControlLoop`
 (``run_steps(1)`` per control step, the code the server runs in real time): the
 scenario's target program is the loop's motion, its joint-range changes are loop
 commands applied at their times. ``batch`` (:mod:`.batch`, the default) runs the
 same sequence in compiled batches, with a trace equal to the loop's
 (tests/test_batch.py).
 Outputs are written into a temporary directory next to ``--out`` and renamed into
-place at the end, so a failed or interrupted run never leaves a directory that looks
-complete.
+place at the end (:mod:`.output`).
 """
 
 from __future__ import annotations
@@ -16,8 +15,6 @@ from __future__ import annotations
 import argparse
 import json
 import shutil
-import sys
-import tempfile
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -26,20 +23,25 @@ from typing import Any
 
 import numpy as np
 
-from space_teleop.planner.model import RobotModel, default_robot, from_urdf
+from space_teleop.planner.model import RobotModel
 from space_teleop.planner.planner import SOLVER_NAMES, Planner
 from space_teleop.planner.types import PlannerSettings, Targets
 
-from .errors import AppError, check_regular_file
-from .loop import ControlLoop
-from .scenarios import BUILTIN, Scenario, TabulatedProgram, load_scenario
+from ..errors import AppError
+from ..loop.control import ControlLoop
+from ..options import (
+    add_algorithm_option,
+    add_duration_option,
+    add_rate_option,
+    add_robot_options,
+    load_robot,
+)
+from ..scenarios import BUILTIN, Scenario, TabulatedProgram, load_scenario
+from ..warmup import prepare_kernels
+from .output import Progress, commit, prepare_out
 from .trace import TraceRecorder
-from .warmup import prepare_kernels
 
 ENGINES = ("auto", "loop", "batch")
-
-# A directory holding one of these is an earlier output and may be replaced.
-MARKERS = ("summary.json", "comparison.json", "demo.json")
 
 
 class _TimedPlanner:
@@ -64,32 +66,6 @@ class RunResult:
     trace: TraceRecorder
     summary: dict[str, Any]
     recorder: Any  # SceneRecorder | None
-
-
-class Progress:
-    """One ``\\r`` line on stderr when it is a terminal; silent otherwise."""
-
-    def __init__(self, label: str, total: int, enabled: bool | None = None) -> None:
-        self.label, self.total = label, max(int(total), 1)
-        self.enabled = sys.stderr.isatty() if enabled is None else enabled
-        self._last = -1.0
-
-    def update(self, done: int) -> None:
-        if not self.enabled:
-            return
-        now = time.monotonic()
-        if now - self._last < 0.1 and done < self.total:
-            return
-        self._last = now
-        frac = done / self.total
-        bar = "#" * int(30 * frac)
-        sys.stderr.write(f"\r{self.label} [{bar:<30}] {100 * frac:5.1f}%")
-        sys.stderr.flush()
-
-    def close(self) -> None:
-        if self.enabled:
-            sys.stderr.write("\n")
-            sys.stderr.flush()
 
 
 def constraint_names(planner: Planner) -> tuple[str, ...]:
@@ -280,46 +256,6 @@ def _result(
     return RunResult(trace, summary, recorder)
 
 
-# ----------------------------------------------------------------------------- output
-
-
-def prepare_out(out: Path) -> Path:
-    """A fresh temporary directory next to ``out`` (renamed into place by :func:`commit`)."""
-    out = Path(out)
-    parent = out.parent if str(out.parent) else Path(".")
-    parent.mkdir(parents=True, exist_ok=True)
-    if out.exists() and not out.is_dir():
-        raise AppError(f"--out '{out}' exists and is not a directory")
-    if out.is_dir() and any(out.iterdir()) and not any((out / m).exists() for m in MARKERS):
-        raise AppError(
-            f"--out '{out}' is a non-empty directory that is not an earlier space-teleop "
-            "output (it would be replaced): choose a new or empty directory"
-        )
-    return Path(tempfile.mkdtemp(prefix=f".{out.name}.partial-", dir=parent))
-
-
-def commit(tmp: Path, out: Path) -> None:
-    """Replace ``out`` by the finished ``tmp`` (the old ``out`` is removed last)."""
-    out = Path(out)
-    old = None
-    if out.exists():
-        old = out.with_name(f".{out.name}.old-{time.time_ns()}")
-        out.rename(old)
-    tmp.chmod(0o755)  # mkdtemp makes it private
-    tmp.rename(out)
-    if old is not None:
-        shutil.rmtree(old, ignore_errors=True)
-
-
-def load_robot(urdf: str | None, ee_frame: str | None) -> RobotModel:
-    if urdf is None:
-        return default_robot()
-    if ee_frame is None:
-        raise AppError("--robot needs --ee-frame (the end-effector frame's name)")
-    robot_file = check_regular_file(urdf, "--robot")
-    return from_urdf(robot_file, ee_frame, package_dirs=[robot_file.resolve().parent])
-
-
 def write_outputs(result: RunResult, tmp: Path, title: str, plots: bool = True) -> None:
     result.trace.write_csv(tmp / "trace.csv")
     (tmp / "summary.json").write_text(json.dumps(result.summary, indent=2) + "\n")
@@ -332,18 +268,21 @@ def write_outputs(result: RunResult, tmp: Path, title: str, plots: bool = True) 
 # ----------------------------------------------------------------------------- CLI
 
 
-def add_arguments(parser: argparse.ArgumentParser) -> None:
+def add_scenario_option(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--scenario",
         required=True,
         help=f"built-in name ({', '.join(BUILTIN)}), its number 1–6, or a scenario file",
     )
-    parser.add_argument("--algorithm", default="hybrid", choices=SOLVER_NAMES)
-    parser.add_argument("--duration", type=float, help="[s] (default: the scenario's)")
-    parser.add_argument("--rate", type=float, default=1000.0, help="control rate [Hz]")
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    add_scenario_option(parser)
+    add_algorithm_option(parser)
+    add_duration_option(parser, "[s] (default: the scenario's)")
+    add_rate_option(parser)
     parser.add_argument("--every", type=int, default=1, help="record every N-th step")
-    parser.add_argument("--robot", help="URDF file (default: the embedded space robot)")
-    parser.add_argument("--ee-frame", help="end-effector frame of --robot")
+    add_robot_options(parser)
     parser.add_argument("--fps", type=float, default=30.0, help="recording frame rate")
     parser.add_argument("--no-recording", action="store_true", help="skip recording.viser")
     parser.add_argument("--no-plots", action="store_true", help="skip plots.png")
@@ -359,11 +298,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     scenario = load_scenario(args.scenario)
-    if args.duration is not None and not args.duration > 0:
-        raise AppError(f"--duration must be > 0, got {args.duration}")
-    if not args.rate > 0:
-        raise AppError(f"--rate must be > 0, got {args.rate}")
-    robot = load_robot(args.robot, args.ee_frame)
+    robot = load_robot(args)
     tmp = prepare_out(args.out)
     try:
         result = run_with_progress(

@@ -1,4 +1,4 @@
-"""``space-teleop bench``: planner step times on the default robot, every solver.
+"""``space-teleop bench`` (``bench planner``): planner step times, every solver.
 
 All constraint kinds are enabled, with the obstacle and a narrowed joint range placed
 so that some constraints are active. Medians and p99 are in µs; the reference is the
@@ -14,16 +14,20 @@ import time
 import numpy as np
 import pinocchio as pin
 
-from space_teleop.planner.model import RobotModel, default_robot
+from space_teleop.planner.model import RobotModel
 from space_teleop.planner.planner import COMPILED, SOLVER_NAMES, Planner
 from space_teleop.planner.simulator import Simulator
 
-from .warmup import prepare_kernels
+from ..options import add_robot_options, load_robot
+from ..warmup import prepare_kernels
+
+BUFFER_JOINT = 3  # narrowed so that this joint sits in its buffer (joint4 of the default robot)
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--steps", type=int, default=3000, help="timed steps per solver")
     parser.add_argument("--json", action="store_true", help="print one JSON object")
+    add_robot_options(parser)
 
 
 def _stats(samples_s: list[float]) -> dict[str, float]:
@@ -43,8 +47,8 @@ def _time(fn, steps: int) -> dict[str, float]:
 def run(args: argparse.Namespace) -> int:
     if args.steps < 10:
         raise SystemExit("space-teleop bench: --steps must be at least 10")
+    robot = load_robot(args)
     prepare_kernels()
-    robot = default_robot()
     model, data = robot.model, robot.model.createData()
     q0 = robot.q_home()
     fid = robot.ee_frame_id
@@ -62,7 +66,7 @@ def run(args: argparse.Namespace) -> int:
     results["solvers"] = solvers
     results["numpy_reference"] = reference  # the same law without the compiled kernels
     results["simulator_step"] = _time(lambda: sim.step(q0, np.full(robot.n, 0.1), 1e-3), args.steps)
-    results["pink"] = _pink_reference(args.steps)
+    results["pink"] = _pink_reference(robot, args.steps)
     if args.json:
         print(json.dumps(results, indent=2))
         return 0
@@ -104,7 +108,9 @@ def _time_solver(
     planner.set_solver(name)
     q0 = robot.q_home()
     theta = robot.theta(q0)
-    planner.set_joint_range(3, theta[3] - 0.08, robot.upper[3])  # joint4 in its buffer
+    j = BUFFER_JOINT
+    if j < robot.n and robot.joints[j].bounded:  # joint4 in its buffer
+        planner.set_joint_range(j, min(theta[j] - 0.08, robot.upper[j]), robot.upper[j])
     targets = planner.default_targets(q0)
     targets.obstacle_center = targets.p_world_ee + np.array([0.0, 0.0, 0.35])
     targets.p_world_ee = targets.p_world_ee + np.array([0.1, 0.05, 0.0])
@@ -124,19 +130,17 @@ def _time_solver(
     return entry
 
 
-def _pink_reference(steps: int) -> dict[str, float] | str:
+def _pink_reference(robot: RobotModel, steps: int) -> dict[str, float] | str:
     """pink's ``solve_ik`` on the same arm (fixed base): frame + posture task, if installed."""
     try:
         import pink
         from pink.tasks import FrameTask, PostureTask
     except ImportError:
         return "not installed (pip install pin-pink to compare)"
-    from space_teleop.urdf import DEFAULT_URDF
-
-    fixed = pin.buildModelFromUrdf(str(DEFAULT_URDF))
+    fixed = pin.buildModelFromUrdf(str(robot.urdf_path))
     config = pink.Configuration(fixed, fixed.createData(), pin.neutral(fixed) + 0.3)
-    ee = FrameTask("ee", position_cost=1.0, orientation_cost=0.1)
-    ee.set_target(config.get_transform_frame_to_world("ee"))
+    ee = FrameTask(robot.ee_frame, position_cost=1.0, orientation_cost=0.1)
+    ee.set_target(config.get_transform_frame_to_world(robot.ee_frame))
     posture = PostureTask(cost=1e-3)
     posture.set_target(config.q)
     try:

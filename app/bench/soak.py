@@ -1,7 +1,7 @@
 """Soak test of the control loop: long random runs, checked at every step.
 
-``python -m space_teleop.app.soak --hours 1`` runs one simulated hour at 1 kHz (3.6
-million steps) through :meth:`~.loop.ControlLoop.run_steps`, the step code the server
+``space-teleop bench soak --hours 1`` runs one simulated hour at 1 kHz (3.6
+million steps) through :meth:`~..loop.ControlLoop.run_steps`, the step code the server
 runs in real time, with the real planner on the default robot:
 
 - the end-effector target wanders between random goals (a new one every 2 s, some
@@ -22,7 +22,6 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import sys
 import time
 from collections.abc import Callable
 from pathlib import Path
@@ -34,7 +33,9 @@ from space_teleop.planner.kinematics import momentum_scale
 from space_teleop.planner.model import RobotModel, default_robot
 from space_teleop.planner.planner import SOLVER_NAMES
 
-from .loop import ControlLoop
+from ..errors import AppError
+from ..loop.control import ControlLoop
+from ..options import add_rate_option, add_robot_options, load_robot
 
 LIMIT_TOL = 1e-9  # [rad] or [m]: allowed excursion past a range the joint was inside
 SPEED_TOL = 1e-9  # relative excess over a speed limit
@@ -254,22 +255,23 @@ def run_soak(
     return report
 
 
-def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(
-        prog="python -m space_teleop.app.soak", description=__doc__.splitlines()[0]
-    )
+def add_arguments(parser: argparse.ArgumentParser) -> None:
     length = parser.add_mutually_exclusive_group()
     length.add_argument("--hours", type=float, help="simulated hours (default 1)")
     length.add_argument("--seconds", type=float, help="simulated seconds")
-    parser.add_argument("--rate", type=float, default=1000.0, help="control rate [Hz]")
+    add_rate_option(parser)
     parser.add_argument("--seed", type=int, default=0, help="random seed")
     parser.add_argument(
         "--progress-every", type=float, default=60.0, help="simulated seconds between reports"
     )
-    args = parser.parse_args(argv)
+    add_robot_options(parser)
+
+
+def run(args: argparse.Namespace) -> int:
     seconds = args.seconds if args.seconds is not None else 3600.0 * (args.hours or 1.0)
     if not (np.isfinite(seconds) and seconds > 0):
-        parser.error(f"the soak needs a positive duration, got {seconds} s")
+        raise AppError(f"the soak needs a positive duration, got {seconds} s")
+    robot = load_robot(args)
 
     def progress(r: SoakReport) -> None:
         print(
@@ -288,13 +290,10 @@ def main(argv: list[str] | None = None) -> int:
         seconds,
         rate=args.rate,
         seed=args.seed,
+        robot=robot,
         progress=progress,
         progress_every=args.progress_every,
     )
     for line in report.lines():
         print(f"[soak] {line}", flush=True)
     return 0 if report.ok else 1
-
-
-if __name__ == "__main__":
-    sys.exit(main())

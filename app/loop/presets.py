@@ -15,6 +15,8 @@ import pinocchio as pin
 
 from space_teleop.planner.types import Targets
 
+from ..errors import AppError
+
 
 def _ramp(t: float, duration: float) -> float:
     """Smooth 0 → 1 over ``duration`` [s] (cosine), then 1."""
@@ -83,14 +85,18 @@ def reorient_base(
 PRESET_NAMES = ("circle", "reach past the workspace", "base reorientation (arm only)")
 
 
+def check_preset(name: str) -> str:
+    """``name`` if it is one of :data:`PRESET_NAMES`; :class:`AppError` otherwise."""
+    if name not in PRESET_NAMES:
+        raise AppError(f"unknown preset '{name}' (known: {', '.join(PRESET_NAMES)})")
+    return name
+
+
 def make_preset(name: str, p_world_shoulder: np.ndarray) -> Callable[[float, Targets], Targets]:
     """The preset motion called ``name`` (one of :data:`PRESET_NAMES`)."""
+    check_preset(name)
     if name == "circle":
         return circle()
     if name == "reach past the workspace":
         return reach(p_world_shoulder)
-    if name == "base reorientation (arm only)":
-        return reorient_base()
-    from .errors import AppError
-
-    raise AppError(f"unknown preset '{name}' (known: {', '.join(PRESET_NAMES)})")
+    return reorient_base()

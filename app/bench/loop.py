@@ -1,4 +1,4 @@
-"""Benchmark the real-time loop with browsers attached: ``python -m space_teleop.app.bench_loop``.
+"""``space-teleop bench loop``: the real-time loop with browsers attached.
 
 Starts the sandbox on a free port, connects N headless Chromium pages (default 3),
 runs the loop for a while (default 10 s at 1 kHz) and prints the achieved rate, the
@@ -14,25 +14,12 @@ renderer, not the loop.
 from __future__ import annotations
 
 import argparse
-import os
-import stat
-import sys
-import tempfile
 import time
-from pathlib import Path
 
-from space_teleop.app.headless import CHROMIUM, CHROMIUM_ARGS, free_port
-from space_teleop.app.server import Sandbox
-
-
-def low_priority_browser(executable: str, pin_to_last_cpu: bool = False) -> str:
-    """A wrapper script that starts the browser at nice 19 (optionally on the last CPU)."""
-    cpus = sorted(os.sched_getaffinity(0))
-    pin = f"taskset -c {cpus[-1]} " if pin_to_last_cpu and len(cpus) > 1 else ""
-    path = Path(tempfile.mkdtemp(prefix="space-teleop-bench-")) / "chromium"
-    path.write_text(f'#!/bin/sh\nexec nice -n 19 {pin}{executable} "$@"\n')
-    path.chmod(path.stat().st_mode | stat.S_IEXEC)
-    return str(path)
+from ..options import add_algorithm_option, add_rate_option, add_robot_options, load_robot
+from ..sandbox.net import free_port
+from ..sandbox.server import Sandbox
+from .browser import CHROMIUM, CHROMIUM_ARGS, low_priority_browser
 
 
 def report(label: str, st) -> str:
@@ -45,27 +32,32 @@ def report(label: str, st) -> str:
     )
 
 
-def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--clients", type=int, default=3)
-    parser.add_argument("--seconds", type=float, default=10.0)
-    parser.add_argument("--rate", type=float, default=1000.0)
-    parser.add_argument("--publish-rate", type=float, default=30.0)
-    parser.add_argument("--algorithm", default="hybrid")
-    parser.add_argument("--chromium", default=CHROMIUM)
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--clients", type=int, default=3, help="browsers (default 3)")
+    parser.add_argument("--seconds", type=float, default=10.0, help="steady phase [s]")
+    add_rate_option(parser)
+    parser.add_argument("--publish-rate", type=float, default=30.0, help="[Hz]")
+    add_algorithm_option(parser)
+    add_robot_options(parser)
+    parser.add_argument("--chromium", default=CHROMIUM, help="browser executable")
     parser.add_argument(
         "--pin-browsers", action="store_true", help="run the browsers on the last CPU only"
     )
     parser.add_argument("--no-browser-nice", action="store_true", help="browsers at nice 0")
-    args = parser.parse_args(argv)
 
+
+def run(args: argparse.Namespace) -> int:
     from playwright.sync_api import sync_playwright
 
     executable = args.chromium
     if not args.no_browser_nice:
         executable = low_priority_browser(args.chromium, args.pin_browsers)
     sandbox = Sandbox(
-        port=free_port(), rate=args.rate, publish_rate=args.publish_rate, algorithm=args.algorithm
+        load_robot(args),
+        port=free_port(),
+        rate=args.rate,
+        publish_rate=args.publish_rate,
+        algorithm=args.algorithm,
     )
     sandbox.start()
     try:
@@ -107,7 +99,3 @@ def main(argv: list[str] | None = None) -> int:
     finally:
         sandbox.stop()
     return 0
-
-
-if __name__ == "__main__":
-    sys.exit(main())

@@ -19,12 +19,18 @@ from pathlib import Path
 
 import viser
 
-from space_teleop.planner.planner import SOLVER_NAMES
-
-from .errors import AppError
-from .recording import CAMERA
-from .scenarios import BUILTIN, load_scenario
-from .simulate import commit, load_robot, prepare_out, run_with_progress
+from ..errors import AppError
+from ..options import (
+    add_algorithm_option,
+    add_duration_option,
+    add_rate_option,
+    add_robot_options,
+    load_robot,
+)
+from ..sandbox.scene import CAMERA
+from ..scenarios import load_scenario
+from .output import commit, prepare_out
+from .simulate import add_scenario_option, run_with_progress
 
 CLIENT_HTML = Path(viser.__file__).parent / "client" / "build" / "index.html"
 RECORDING = "recording.viser"
@@ -53,25 +59,20 @@ def index_html() -> str:
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument(
-        "--scenario", required=True, help=f"built-in name ({', '.join(BUILTIN)}) or a file"
-    )
-    parser.add_argument("--algorithm", default="hybrid", choices=SOLVER_NAMES)
-    parser.add_argument("--duration", type=float, help="[s] (default: the scenario's)")
-    parser.add_argument("--rate", type=float, default=1000.0, help="control rate [Hz]")
+    add_scenario_option(parser)
+    add_algorithm_option(parser)
+    add_duration_option(parser, "[s] (default: the scenario's)")
+    add_rate_option(parser)
     parser.add_argument("--fps", type=float, default=20.0, help="recorded frames per second")
-    parser.add_argument("--robot", help="URDF file (default: the embedded space robot)")
-    parser.add_argument("--ee-frame", help="end-effector frame of --robot")
+    add_robot_options(parser)
     parser.add_argument("--out", required=True, type=Path, help="output directory")
 
 
 def export(args: argparse.Namespace) -> dict:
     scenario = load_scenario(args.scenario)
-    if args.duration is not None and not args.duration > 0:
-        raise AppError(f"--duration must be > 0, got {args.duration}")
-    if not (args.fps > 0 and args.rate > 0):
-        raise AppError("--fps and --rate must be > 0")
-    robot = load_robot(args.robot, args.ee_frame)
+    if not args.fps > 0:
+        raise AppError("--fps must be > 0")
+    robot = load_robot(args)
     html = index_html()
     tmp = prepare_out(args.out)
     try:

@@ -21,7 +21,7 @@ from space_teleop.planner.lie import quat_wxyz_from_matrix
 from space_teleop.planner.model import RobotModel
 from space_teleop.planner.types import StepResult, Targets
 
-VIOLATION_TOL = 1e-9  # [rad] method §10
+VIOLATION_TOL = 1e-9  # [rad] outside the current bounds by more: a violation (ours)
 
 
 def column_token(name: str) -> str:
@@ -191,7 +191,7 @@ class TraceRecorder:
     # ------------------------------------------------------------------ metrics
 
     def summary(self) -> dict[str, Any]:
-        """The run's metrics (method §10); JSON-ready."""
+        """The run's metrics (the comparison's columns); JSON-ready."""
         self._derive()
         k, robot = self.count, self.robot
         theta = np.stack([robot.theta(qi) for qi in self.q[:k]])

@@ -1,11 +1,12 @@
 """The control loop in its own process: a GIL of its own, so browsers never stall it.
 
 :class:`LoopProcess` has the command and reading interface of
-:class:`~.loop.ControlLoop` (what the GUI uses). Commands are validated here, with the
-same code as in the loop, then sent through a pipe; the child process runs the
-identical :class:`~.loop.ControlLoop` on its main thread, applies the commands at its
-next tick and sends a snapshot back every few ticks (and its statistics four times a
-second) through a queue that a reader thread here drains, keeping only the latest.
+:class:`~.control.ControlLoop` (what the GUI uses). Commands are validated here, once,
+by the pure validators (:class:`~.commands.LoopCommands`), then sent through a pipe;
+the child process runs the identical :class:`~.control.ControlLoop` on its main
+thread, queues the commands unchecked for its next tick and sends a snapshot back
+every few ticks (and its statistics four times a second) through a queue that a
+reader thread here drains, keeping only the latest.
 
 In the child the loop is the only busy Python thread, so viser serving clients,
 uploading meshes or running callbacks in this process cannot hold it off.
@@ -21,18 +22,24 @@ import time
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-
 from space_teleop.planner.compiled import warm_up
 from space_teleop.planner.model import RobotModel, from_urdf
-from space_teleop.planner.types import PlannerSettings, Targets
+from space_teleop.planner.types import PlannerSettings
 
-from .errors import LoopError
-from .loop import ControlLoop, LoopStats, PlannerFactory, Snapshot, _try_realtime_priority
+from ..errors import LoopError
+from .commands import LoopCommands
+from .control import ControlLoop
+from .messages import Command, Motion, Snapshot
+from .robot import PlannerFactory
+from .scheduler import try_realtime_priority
+from .statistics import LoopStats, idle_stats
+from .validation import check_rate
 
 log = logging.getLogger(__name__)
 
 _CONTEXT = mp.get_context("spawn")  # no fork of a process with running threads
+_STOP = Command("stop")
+_RESET_STATS = Command("reset_stats")
 
 
 def _child_main(
@@ -44,26 +51,28 @@ def _child_main(
     snapshot_every: int,
 ) -> None:
     if realtime:  # first: the queue's feeder thread, started below, inherits the class
-        _try_realtime_priority()
+        try_realtime_priority()
     urdf_path, ee_frame, package_dirs = spec
     robot = from_urdf(Path(urdf_path), ee_frame, package_dirs=[Path(d) for d in package_dirs])
     warm_up()  # load the compiled kernels now: "ready" means the first tick runs at speed
     loop = ControlLoop(robot, **loop_kwargs)
-    loop._realtime = realtime
     out.put(("snapshot", loop.snapshot))
     out.put(("stats", loop.stats()))
     state = {"ticks": 0, "last_stats": time.perf_counter()}
 
     def hook() -> None:
         while commands.poll():
-            name, args, kwargs = commands.recv()
-            if name == "stop":
-                loop._stop.set()
+            command = commands.recv()
+            if command == _STOP:
+                loop.request_stop()
                 return
             try:
-                getattr(loop, name)(*args, **kwargs)
-            except Exception as exc:  # validated in the parent already; report, go on
-                log.warning("command %s rejected in the loop process: %s", name, exc)
+                if command == _RESET_STATS:
+                    loop.reset_stats()
+                else:
+                    loop.submit(command)  # validated in the parent
+            except Exception as exc:  # report, go on
+                log.warning("command %s rejected in the loop process: %s", command.name, exc)
                 loop.post_notice("command", f"{type(exc).__name__}: {exc}")
         state["ticks"] += 1
         if state["ticks"] % snapshot_every == 0:
@@ -73,13 +82,12 @@ def _child_main(
             state["last_stats"] = now
             out.put(("stats", loop.stats()))
 
-    loop._stop.clear()
-    loop._run(hook)
+    loop.run(hook, realtime=realtime)
     out.put(("stats", loop.stats()))
     out.put(("stopped", None))
 
 
-class LoopProcess:
+class LoopProcess(LoopCommands):
     """A :class:`ControlLoop` running in a child process (same commands and readings)."""
 
     def __init__(
@@ -93,15 +101,14 @@ class LoopProcess:
         **loop_kwargs: Any,
     ) -> None:
         self.robot = robot
-        kwargs = dict(loop_kwargs, rate=rate, settings=settings, planner_factory=planner_factory)
-        self._kwargs = kwargs
-        # A local loop, never started: validation with the loop's own code, first snapshot.
-        self._local = ControlLoop(robot, **kwargs)
-        self.rate = self._local.rate
-        self.dt = self._local.dt
+        self.rate = check_rate(rate)
+        self.dt = 1.0 / self.rate
+        self._kwargs = dict(
+            loop_kwargs, rate=rate, settings=settings, planner_factory=planner_factory
+        )
         self._snapshot_every = max(1, round(self.rate / snapshot_rate))
-        self._snapshot: Snapshot = self._local.snapshot
-        self._stats: LoopStats = self._local.stats()
+        self._snapshot: Snapshot | None = None  # the child's first one arrives at start()
+        self._stats: LoopStats = idle_stats(self.rate)
         self._process: Any = None
         self._send: Any = None
         self._out: Any = None
@@ -112,6 +119,8 @@ class LoopProcess:
     # --- reading ----------------------------------------------------------------------
     @property
     def snapshot(self) -> Snapshot:
+        if self._snapshot is None:
+            raise LoopError("the loop process is not running (no snapshot yet)")
         return self._snapshot
 
     def stats(self) -> LoopStats:
@@ -121,55 +130,20 @@ class LoopProcess:
     def running(self) -> bool:
         return self._process is not None and self._process.is_alive()
 
-    # --- commands: validate locally, then forward -------------------------------------
-    def _forward(self, name: str, *args: Any, **kwargs: Any) -> None:
-        getattr(self._local, name)(*args, **kwargs)  # raises the loop's own errors
-        self._local._cmd = type(self._local._cmd)()  # the local loop never runs them
+    # --- commands: validated by LoopCommands, then sent -------------------------------
+    def submit(self, command: Command) -> None:
         if self._send is None:
             raise LoopError("the loop process is not running")
         with self._send_lock:
-            self._send.send((name, args, kwargs))
+            self._send.send(command)
 
-    def set_targets(self, targets: Targets, *, keep_motion: bool = False) -> None:
-        self._forward("set_targets", targets, keep_motion=keep_motion)
-
-    def update_targets(self, **fields: Any) -> None:
-        self._forward("update_targets", **fields)
-
-    def start_preset(self, name: str, p_world_shoulder: np.ndarray) -> None:
-        self._forward("start_preset", name, np.asarray(p_world_shoulder, dtype=float))
-
-    def set_motion(self, motion: None) -> None:
+    def set_motion(self, motion: Motion | None) -> None:
         if motion is not None:
             raise LoopError("the loop process takes presets by name: use start_preset()")
-        self._forward("set_motion", None)
-
-    def update_settings(self, **changes: Any) -> None:
-        self._forward("update_settings", **changes)
-
-    def set_joint_range(self, i: int, lower: float, upper: float) -> None:
-        self._forward("set_joint_range", i, lower, upper)
-
-    def set_solver(self, name: str) -> None:
-        self._forward("set_solver", name)
-
-    def set_ghost_solver(self, name: str | None) -> None:
-        self._forward("set_ghost_solver", name)
-
-    def pause(self) -> None:
-        self._forward("pause")
-
-    def resume(self) -> None:
-        self._forward("resume")
-
-    def single_step(self, count: int = 1) -> None:
-        self._forward("single_step", count)
-
-    def reset(self) -> None:
-        self._forward("reset")
+        super().set_motion(None)
 
     def reset_stats(self) -> None:
-        self._forward("reset_stats")
+        self.submit(_RESET_STATS)
 
     # --- process ----------------------------------------------------------------------
     def start(self, realtime: bool = False, timeout: float = 60.0) -> None:
@@ -226,7 +200,7 @@ class LoopProcess:
             return
         try:
             with self._send_lock:
-                self._send.send(("stop", (), {}))
+                self._send.send(_STOP)
         except (OSError, BrokenPipeError):
             pass
         process.join(timeout)

@@ -1,56 +1,40 @@
 """``space-teleop serve``: the browser sandbox (viser server + real-time control loop).
 
-:class:`Sandbox` wires a :class:`~.loop.ControlLoop` (planner + simulator at 1 kHz by
-default) to a viser server whose scene and panel (:mod:`.gui`) are refreshed by a
-separate publisher thread at 30–60 Hz. It binds 127.0.0.1 unless told otherwise.
+:class:`Sandbox` wires a control loop (planner + simulator at 1 kHz by default, in its
+own process unless ``isolate=False``) to a viser server whose scene and panel
+(:mod:`.panel`) are refreshed by a separate publisher thread (:mod:`.publisher`) at
+30–60 Hz. It binds 127.0.0.1 unless told otherwise.
 """
 
 from __future__ import annotations
 
 import argparse
-import errno
 import logging
-import socket
 import sys
-import threading
 import time
-from pathlib import Path
 
 import viser
 
-from space_teleop.planner.model import RobotModel, default_robot, from_urdf
+from space_teleop.planner.model import RobotModel, default_robot
 from space_teleop.planner.types import PlannerSettings
 
-from .errors import AppError, PortInUse, check_regular_file
-from .gui import Roles, SandboxGui
-from .loop import ControlLoop, PlannerFactory, solver_names
-from .loop_process import LoopProcess
-from .warmup import prepare_kernels
+from ..errors import AppError, PortInUse
+from ..loop.control import ControlLoop
+from ..loop.process import LoopProcess
+from ..loop.robot import PlannerFactory
+from ..loop.validation import solver_names
+from ..options import add_algorithm_option, add_rate_option, add_robot_options, load_robot
+from ..warmup import prepare_kernels
+from .net import check_port_free
+from .panel import SandboxGui
+from .roles import Roles
+from .viser_internals import remove_share_url_handlers
 
 log = logging.getLogger(__name__)
 
 DEFAULT_HOST = "127.0.0.1"
 DEFAULT_PORT = 8080
 SWITCH_INTERVAL = 0.0005  # [s] GIL hand-over interval: keeps the loop thread's wake-up prompt
-
-
-def check_port_free(host: str, port: int) -> None:
-    """Raise :class:`PortInUse` if ``host:port`` cannot be bound (viser would silently
-    move to the next port)."""
-    if port == 0:
-        return
-    family = socket.AF_INET6 if ":" in host else socket.AF_INET
-    with socket.socket(family, socket.SOCK_STREAM) as sock:
-        sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
-        try:
-            sock.bind((host, port))
-        except OSError as exc:
-            if exc.errno == errno.EADDRINUSE:
-                raise PortInUse(
-                    f"port {port} on {host} is already in use (another space-teleop? "
-                    f"try --port {port + 1})"
-                ) from None
-            raise AppError(f"cannot bind {host}:{port}: {exc.strerror}") from None
 
 
 def refuse_share_requests(server: viser.ViserServer) -> None:
@@ -60,14 +44,7 @@ def refuse_share_requests(server: viser.ViserServer) -> None:
     external server, which would make a sandbox bound to 127.0.0.1 reachable from the
     internet. No client message may change who can connect, so both handlers go.
     """
-    from viser import _messages
-
-    websock = getattr(server, "_websock_server", None)
-    for message in (_messages.ShareUrlRequest, _messages.ShareUrlDisconnect):
-        try:
-            websock.unregister_handler(message)  # type: ignore[union-attr]
-        except (AttributeError, AssertionError, KeyError):
-            log.debug("no %s handler to remove", message.__name__)
+    remove_share_url_handlers(server)
 
     def refused(*args: object, **kwargs: object) -> None:
         log.warning("share-URL request refused: the sandbox never opens a public tunnel")
@@ -119,8 +96,6 @@ class Sandbox:
         self.server: viser.ViserServer | None = None
         self.gui: SandboxGui | None = None
         self.roles = Roles(view_only)
-        self._publisher: threading.Thread | None = None
-        self._stop = threading.Event()
         self._old_switch_interval: float | None = None
 
     @property
@@ -156,17 +131,13 @@ class Sandbox:
         if self.switch_interval is not None and isinstance(self.loop, ControlLoop):
             self._old_switch_interval = sys.getswitchinterval()
             sys.setswitchinterval(self.switch_interval)
-        self._stop.clear()
-        self._publisher = threading.Thread(target=self._publish_loop, name="publisher", daemon=True)
-        self._publisher.start()
+        self.gui.publisher.start()
         return self
 
     def stop(self) -> None:
         """Stop the loop, the publisher and the server (frees the port)."""
-        self._stop.set()
-        if self._publisher is not None:
-            self._publisher.join(2.0)
-            self._publisher = None
+        if self.gui is not None:
+            self.gui.publisher.stop()
         self.loop.stop()
         if self.server is not None:
             self.server.stop()
@@ -181,24 +152,6 @@ class Sandbox:
     def __exit__(self, *exc: object) -> None:
         self.stop()
 
-    def _publish_loop(self) -> None:
-        period = 1.0 / self.publish_rate
-        t0 = time.perf_counter()
-        k = 0
-        while not self._stop.is_set():
-            k += 1
-            try:
-                assert self.gui is not None
-                self.gui.publish()
-            except Exception:  # keep publishing; a client may have left mid-update
-                log.exception("publishing failed")
-            now = time.perf_counter()
-            deadline = t0 + k * period
-            if deadline < now:  # publishing is slow: skip frames, never queue them
-                k = int((now - t0) / period) + 1
-                deadline = t0 + k * period
-            self._stop.wait(deadline - now)
-
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
@@ -207,38 +160,17 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="address to bind (default 127.0.0.1; 0.0.0.0 exposes the robot to the network)",
     )
     parser.add_argument("--port", type=int, default=DEFAULT_PORT, help="port (default 8080)")
-    parser.add_argument(
-        "--robot", type=Path, default=None, help="URDF of another robot (default: built-in)"
-    )
-    parser.add_argument("--ee-frame", default=None, help="end-effector frame of --robot")
-    parser.add_argument(
-        "--package-dir",
-        type=Path,
-        action="append",
-        default=[],
-        help="folder holding package:// mesh packages (repeatable)",
-    )
-    parser.add_argument("--rate", type=float, default=1000.0, help="control rate [Hz]")
+    add_robot_options(parser)
+    add_rate_option(parser)
     parser.add_argument(
         "--publish-rate", type=float, default=30.0, help="browser refresh rate [Hz] (30–60)"
     )
-    parser.add_argument("--algorithm", default="hybrid", help="initial solver")
+    add_algorithm_option(parser, help="initial solver")
     parser.add_argument(
         "--view-only",
         action="store_true",
         help="one driver (the first client to connect); every other client only watches",
     )
-
-
-def load_robot(args: argparse.Namespace) -> RobotModel:
-    if args.robot is None:
-        if args.ee_frame is not None:
-            raise AppError("--ee-frame needs --robot")
-        return default_robot()
-    if args.ee_frame is None:
-        raise AppError("--robot needs --ee-frame (the end-effector frame's name)")
-    robot_file = check_regular_file(args.robot, "--robot")
-    return from_urdf(robot_file, args.ee_frame, package_dirs=list(args.package_dir))
 
 
 def run(args: argparse.Namespace) -> int:

@@ -10,32 +10,18 @@ from __future__ import annotations
 
 import contextlib
 import io
-import socket
 from pathlib import Path
 
 import numpy as np
 import viser
-import yourdfpy
 from viser.extras import ViserUrdf
 
 from space_teleop.planner.lie import quat_wxyz_from_matrix
 from space_teleop.planner.model import RobotModel
 from space_teleop.planner.types import Targets
 
-CAMERA = {"position": (1.2, -5.6, 3.0), "look_at": (1.9, 0.0, 0.3), "up": (0.0, 0.0, 1.0)}
-
-
-def _free_port() -> int:
-    with socket.socket() as sock:
-        sock.bind(("127.0.0.1", 0))
-        return int(sock.getsockname()[1])
-
-
-def _load_urdf(robot: RobotModel) -> yourdfpy.URDF:
-    def handler(fname: str) -> str:
-        return robot.resolve_mesh(fname)
-
-    return yourdfpy.URDF.load(str(robot.urdf_path), filename_handler=handler)
+from ..sandbox.net import free_port
+from ..sandbox.scene import base_wxyz, load_urdf
 
 
 class SceneRecorder:
@@ -47,7 +33,7 @@ class SceneRecorder:
         self._last_t: float | None = None
         self._frames = 0
         with contextlib.redirect_stdout(io.StringIO()):  # viser prints a banner regardless
-            self.server = viser.ViserServer(host="127.0.0.1", port=_free_port(), verbose=False)
+            self.server = viser.ViserServer(host="127.0.0.1", port=free_port(), verbose=False)
         try:
             self._build(targets)
         except Exception:
@@ -61,7 +47,7 @@ class SceneRecorder:
         s.add_grid("/grid", width=8.0, height=8.0, position=(1.0, 0.0, -1.0))
         s.add_frame("/world_axes", axes_length=0.3, axes_radius=0.01)
         self.base = s.add_frame("/base", axes_length=0.5, axes_radius=0.012)
-        self.urdf = _load_urdf(self.robot)
+        self.urdf = load_urdf(self.robot)
         self.vis = ViserUrdf(self.server, self.urdf, root_node_name="/base")
         names = list(self.urdf.actuated_joint_names)
         self._order = [self.robot.joint_names.index(n) for n in names]
@@ -92,7 +78,7 @@ class SceneRecorder:
         self._last_t = t
         self._frames += 1
         self.base.position = q[0:3]
-        self.base.wxyz = np.array([q[6], q[3], q[4], q[5]])
+        self.base.wxyz = base_wxyz(q)
         self.vis.update_cfg(self.robot.theta(q)[self._order])
         self.target.position = targets.p_world_ee
         self.desired.position = q[0:3]

@@ -14,13 +14,14 @@ import time
 from pathlib import Path
 from typing import Any
 
-from space_teleop.planner.model import default_robot
 from space_teleop.planner.planner import SOLVER_NAMES
 from space_teleop.planner.solvers import PRIORITISED
 
-from .errors import AppError
-from .scenarios import BUILTIN, load_scenario
-from .simulate import Progress, commit, prepare_out, run_scenario
+from ..errors import AppError
+from ..options import add_duration_option, add_rate_option, add_robot_options, load_robot
+from ..scenarios import BUILTIN, load_scenario
+from .output import Progress, commit, prepare_out
+from .simulate import run_scenario
 
 COLUMNS = (
     ("att max [°]", lambda s: s["attitude_err_deg"]["max"], "{:.2e}"),
@@ -38,14 +39,15 @@ COLUMNS = (
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--out", required=True, type=Path, help="output directory")
-    parser.add_argument("--rate", type=float, default=1000.0, help="control rate [Hz]")
+    add_rate_option(parser)
     parser.add_argument(
         "--algorithms", default=",".join(SOLVER_NAMES), help="comma-separated solver names"
     )
     parser.add_argument(
         "--scenarios", default=",".join(BUILTIN), help="comma-separated scenario names/files"
     )
-    parser.add_argument("--duration", type=float, help="override every scenario's duration [s]")
+    add_duration_option(parser, "override every scenario's duration [s]")
+    add_robot_options(parser)
 
 
 def _ee_off(summary: dict[str, Any]) -> bool:
@@ -134,7 +136,7 @@ def run(args: argparse.Namespace) -> int:
         if s not in SOLVER_NAMES:
             raise AppError(f"unknown algorithm '{s}' (known: {', '.join(SOLVER_NAMES)})")
     scenarios = [load_scenario(n.strip()) for n in args.scenarios.split(",") if n.strip()]
-    robot = default_robot()
+    robot = load_robot(args)
     tmp = prepare_out(args.out)
     try:
         results: dict[str, dict[str, dict[str, Any]]] = {}

@@ -1,0 +1,45 @@
+"""``space-teleop bench [planner|loop|simulate|soak]``: benchmarks and the soak test.
+
+- ``planner`` (the default): planner step times, every solver (:mod:`.planner`);
+- ``loop``: the real-time loop with headless browsers attached (:mod:`.loop`);
+- ``simulate``: headless throughput of ``simulate`` on the built-in scenarios
+  (:mod:`.simulate`);
+- ``soak``: long random runs of the loop, checked at every step (:mod:`.soak`).
+
+Each target module has ``add_arguments(parser)`` and ``run(args) -> int``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+
+# target -> (module, one-line help); the first is the default
+TARGETS: dict[str, tuple[str, str]] = {
+    "planner": ("space_teleop.app.bench.planner", "planner step times, every solver (default)"),
+    "loop": ("space_teleop.app.bench.loop", "the real-time loop with headless browsers attached"),
+    "simulate": ("space_teleop.app.bench.simulate", "headless throughput of simulate"),
+    "soak": ("space_teleop.app.bench.soak", "long random runs of the loop, checked every step"),
+}
+DEFAULT_TARGET = "planner"
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    sub = parser.add_subparsers(dest="bench_target", metavar="TARGET")
+    for name, (module_name, help_text) in TARGETS.items():
+        target = sub.add_parser(name, help=help_text, description=help_text)
+        module = importlib.import_module(module_name)
+        module.add_arguments(target)
+        target.set_defaults(_run=module.run)
+
+
+def with_default_target(args: list[str]) -> list[str]:
+    """``bench ARGS`` → ``bench planner ARGS`` unless ARGS name a target (or ask for help)."""
+    rest = args[1:]
+    if rest and (rest[0] in TARGETS or rest[0] in ("-h", "--help")):
+        return args
+    return [args[0], DEFAULT_TARGET, *rest]
+
+
+def run(args: argparse.Namespace) -> int:  # pragma: no cover - a target always sets _run
+    raise SystemExit("space-teleop bench: name a target (planner, loop, simulate, soak)")

@@ -1,0 +1,413 @@
+"""The sandbox's panel: its tabs, their callbacks, and the clients' roles.
+
+:class:`SandboxGui` builds the :class:`~.scene.Scene` and the tabs (Control, Limits,
+Constraints, Plots, Teaching, Loop) on a viser server; every callback goes through the
+:class:`~.gate.ClientGate` (guard, role, forward to the loop, tell the sender). The
+:class:`~.publisher.Publisher` refreshes scene and panel from the loop's snapshots.
+"""
+
+from __future__ import annotations
+
+import logging
+import threading
+import time
+from collections.abc import Callable
+from typing import Any
+
+import numpy as np
+import viser
+
+from space_teleop.planner.model import RobotModel
+from space_teleop.planner.types import setting_fields
+
+from ..errors import AppError
+from ..loop.presets import PRESET_NAMES, check_preset
+from ..loop.validation import solver_names
+from .gate import ClientGate, finite_vector, matrix_from_rpy_deg, rpy_deg
+from .publisher import Publisher
+from .roles import Roles
+from .scene import Scene, Shown
+
+LEGEND = (
+    "**Constraint markers** (spheres on joints and links): "
+    "<span style='color:rgb(60,180,75)'>●</span> inactive · "
+    "<span style='color:rgb(255,170,0)'>●</span> in buffer · "
+    "<span style='color:rgb(220,40,40)'>●</span> at the limit"
+)
+GHOST_OFF = "off"
+
+log = logging.getLogger(__name__)
+
+# PlannerSettings fields exposed as sliders: (field, label, step); the slider's range is
+# the setting's own (planner.types.setting_fields).
+GAIN_SLIDERS = (
+    ("attitude_gain", "K_b attitude gain [1/s]", 0.1),
+    ("attitude_max_rate", "max ‖ω̃‖ [rad/s]", 0.005),
+    ("ee_gain", "K_e end-effector gain [1/s]", 0.1),
+    ("ee_max_speed", "max ee speed [m/s]", 0.01),
+    ("constraint_weight", "constraint weight w_c", 0.5),
+    ("constraint_gain", "constraint gain k_c [1/s]", 0.1),
+    ("joint_limit_buffer", "joint-limit buffer [rad]", 0.01),
+    ("clearance_buffer", "clearance buffer [m]", 0.01),
+    ("damping_max", "damping λ_max", 0.005),
+)
+SWITCHES = (
+    ("attitude_enabled", "attitude task"),
+    ("joint_limits_enabled", "joint-limit constraints"),
+    ("velocity_limits_enabled", "joint-speed constraints"),
+    ("clearance_enabled", "clearance constraints"),
+    ("hard_stage", "hard stage (final bound enforcement)"),
+)
+
+
+def slider_range(field: str, step: float) -> tuple[float, float]:
+    """``(min, max)`` of a setting's slider: its accepted range (an open lower end
+    starts one step up)."""
+    info = setting_fields()[field]
+    return (info.lo if info.lo_inclusive else info.lo + step), info.hi
+
+
+def is_degrees(kind: str) -> bool:
+    return kind != "prismatic"
+
+
+class SandboxGui:
+    """Builds the scene and panel on ``server``; callbacks send commands to ``loop``."""
+
+    def __init__(
+        self,
+        server: viser.ViserServer,
+        loop: Any,
+        robot: RobotModel,
+        roles: Roles,
+        publish_rate: float = 30.0,
+    ) -> None:
+        self.server = server
+        self.loop = loop
+        self.robot = robot
+        self.roles = roles
+        self.gate = ClientGate(server, roles)
+        self.shown = Shown()  # last value written to each handle (avoid resend)
+        self.last_edit: dict[str, float] = {}  # field -> wall time of a GUI edit
+        self._role_handles: dict[int, Any] = {}
+        self._connect_lock = threading.Lock()
+        self._gone: set[int] = set()  # clients that left before their connect callback
+        self.scene = Scene(server, robot, loop.snapshot)
+        self.scene.wire_gizmos(self.gate, loop, self.shown, self.last_edit)
+        self._build_panel()
+        self.publisher = Publisher(self, publish_rate)
+        server.on_client_connect(self._on_connect)
+        server.on_client_disconnect(self._on_disconnect)
+
+    @property
+    def notifications(self):
+        """(client id, title, body) of the latest notifications sent."""
+        return self.gate.notifications
+
+    # ------------------------------------------------------------------ tabs
+
+    def _build_panel(self) -> None:
+        gui, robot, snap, on = self.server.gui, self.robot, self.loop.snapshot, self.gate.on
+        gui.configure_theme(control_width="large")
+        tabs = gui.add_tab_group()
+        self.tab_control = tabs.add_tab("Control")
+        with self.tab_control:
+            self.status = gui.add_markdown("starting…")
+            names = solver_names() or (snap.settings.solver,)
+            self.algorithm = gui.add_dropdown(
+                "Algorithm", names, initial_value=snap.settings.solver
+            )
+            on(self.algorithm, self._on_algorithm)
+            self.pose_task = gui.add_checkbox(
+                "Pose task (ee orientation)", snap.settings.ee_orientation_weight > 0.0
+            )
+            on(self.pose_task, self._on_pose_task)
+            buttons = gui.add_button_group("Run", ("Pause", "Resume", "Step", "Reset"))
+            on(buttons, self._on_run_button, "on_click")
+            t = snap.targets
+            with gui.add_folder("End-effector target"):
+                self.ee_position = gui.add_vector3(
+                    "Position [m]", tuple(np.round(t.p_world_ee, 4)), step=0.01
+                )
+                self.ee_rpy = gui.add_vector3(
+                    "Orientation rpy [°]", tuple(np.round(rpy_deg(t.R_world_ee), 2)), step=1.0
+                )
+                on(self.ee_position, self._on_ee_position)
+                on(self.ee_rpy, lambda event: self._on_rpy(event, "ee_rpy", "R_world_ee"))
+            with gui.add_folder("Base attitude target"):
+                self.base_rpy = gui.add_vector3(
+                    "Attitude rpy [°]", tuple(np.round(rpy_deg(t.R_world_base), 2)), step=1.0
+                )
+                on(self.base_rpy, lambda event: self._on_rpy(event, "base_rpy", "R_world_base"))
+            with gui.add_folder("Presets"):
+                self.preset = gui.add_dropdown("Motion", PRESET_NAMES)
+                preset_buttons = gui.add_button_group("Preset", ("Start", "Stop"))
+                on(preset_buttons, self._on_preset, "on_click")
+            with gui.add_folder("Obstacle"):
+                self.obstacle_radius = gui.add_slider(
+                    "Radius [m]", 0.05, 1.0, 0.01, float(t.obstacle_radius)
+                )
+                on(self.obstacle_radius, self._on_obstacle_radius)
+            with gui.add_folder("Comparison"):
+                self.ghost_solver = gui.add_dropdown(
+                    "Ghost solver", (GHOST_OFF, *names), initial_value=GHOST_OFF
+                )
+                on(self.ghost_solver, self._on_ghost)
+                self.ghost_status = gui.add_markdown("Ghost robot: off")
+            with gui.add_folder("Gains and weights", expand_by_default=False):
+                self.gain_handles: dict[str, Any] = {}
+                for field, label, step in GAIN_SLIDERS:
+                    lo, hi = slider_range(field, step)
+                    value = float(np.clip(getattr(snap.settings, field), lo, hi))
+                    handle = gui.add_slider(label, lo, hi, step, value)
+                    on(handle, self._setting_callback(field, handle))
+                    self.gain_handles[field] = handle
+                for field, label in SWITCHES:
+                    handle = gui.add_checkbox(label, bool(getattr(snap.settings, field)))
+                    on(handle, self._setting_callback(field, handle))
+                    self.gain_handles[field] = handle
+
+        with tabs.add_tab("Limits"):
+            gui.add_markdown(
+                "Narrow or widen each joint's range (bounded by the URDF limits); the "
+                "planner uses the new bounds at the next step."
+            )
+            self.limit_sliders: dict[int, viser.GuiMultiSliderHandle] = {}
+            for i, joint in enumerate(robot.joints):
+                if not joint.bounded:
+                    gui.add_markdown(f"{joint.name}: continuous (no range)")
+                    continue
+                scale = np.rad2deg(1.0) if is_degrees(joint.kind) else 1.0
+                unit = "°" if is_degrees(joint.kind) else "m"
+                lo, hi = float(joint.lower * scale), float(joint.upper * scale)
+                step = 0.5 if is_degrees(joint.kind) else 0.005
+                slider = gui.add_multi_slider(
+                    f"{joint.name} [{unit}]", lo, hi, step, (lo, hi), min_range=step
+                )
+                on(slider, self._limit_callback(i, slider, scale))
+                self.limit_sliders[i] = slider
+            self.joint_table = gui.add_markdown("")
+
+        with tabs.add_tab("Constraints"):
+            gui.add_markdown(LEGEND)
+            self.constraint_list = gui.add_markdown("no active constraint")
+
+        with tabs.add_tab("Plots"):
+            self.plots = self._build_plots()
+
+        with tabs.add_tab("Teaching"):
+            self.teaching = gui.add_markdown("waiting for the first step…")
+
+        with tabs.add_tab("Loop"):
+            self.loop_stats = gui.add_markdown("")
+
+    def _build_plots(self) -> dict[str, viser.GuiUplotHandle]:
+        gui = self.server.gui
+        x = np.zeros(2)
+        specs = {
+            "attitude": ("Base attitude error [deg]", ("main", "ghost")),
+            "ee": ("End-effector error [mm]", ("main", "ghost")),
+            "activation": ("Max activation", ("joint position", "joint speed", "clearance")),
+            "speed": ("‖θ̇‖ [rad/s]", ("main", "ghost")),
+            "momentum": ("Momentum residual ‖h − h0‖", ("main",)),
+        }
+        colors = ("#d62728", "#1f77b4", "#2ca02c")
+        plots = {}
+        for key, (title, labels) in specs.items():
+            series = [{"label": "t [s]"}] + [
+                {"label": label, "stroke": colors[i], "width": 2} for i, label in enumerate(labels)
+            ]
+            plots[key] = gui.add_uplot(
+                data=(x, *[np.zeros(2) for _ in labels]),
+                series=tuple(series),
+                title=title,
+                scales={"x": {"time": False}},
+                aspect=2.0,
+            )
+        return plots
+
+    # ------------------------------------------------------------------ callbacks
+
+    def _on_algorithm(self, event: viser.GuiEvent) -> None:
+        if self.gate.spectator(event):
+            if event.client_id is not None:
+                self.algorithm.value = self.loop.snapshot.settings.solver
+            return
+        if not self.gate.command(event, self.loop.set_solver, self.algorithm.value):
+            self.algorithm.value = self.loop.snapshot.settings.solver  # keep the last valid
+
+    def _on_pose_task(self, event: viser.GuiEvent) -> None:
+        if self.gate.spectator(event):
+            self.pose_task.value = self.loop.snapshot.settings.ee_orientation_weight > 0.0
+            return
+        weight = 1.0 if self.pose_task.value else 0.0
+        self.gate.command(event, self.loop.update_settings, ee_orientation_weight=weight)
+
+    def _on_run_button(self, event: viser.GuiEvent) -> None:
+        if self.gate.spectator(event):
+            return
+        action = event.target.value
+        actions = {
+            "Pause": self.loop.pause,
+            "Resume": self.loop.resume,
+            "Step": self.loop.single_step,
+            "Reset": self.loop.reset,
+        }
+        if action not in actions:
+            self.gate.notify(event, "Rejected", f"unknown action {action!r}")
+            return
+        if self.gate.command(event, actions[action]) and action == "Reset":
+            self.publisher.clear_history()
+            self.last_edit.clear()
+            self.scene.interrupt_drags()
+
+    def _on_ee_position(self, event: viser.GuiEvent) -> None:
+        if self.gate.spectator(event):
+            self.shown.forget("ee_position")
+            return
+        typed = np.array(event.target.value, dtype=float)
+
+        def send() -> None:
+            # Components the user did not touch keep their exact value (the field rounds).
+            finite_vector(typed, "target 'p_world_ee' position")
+            shown = self.shown.get("ee_position")
+            target = self.loop.snapshot.targets.p_world_ee.copy()
+            if shown is not None:
+                changed = np.abs(typed - np.asarray(shown, dtype=float)) > 1e-9
+                target[changed] = typed[changed]
+            else:
+                target = typed
+            self.loop.update_targets(p_world_ee=target)
+
+        if self.gate.command(event, send):
+            self.last_edit["ee_position"] = time.monotonic()
+            self.shown.remember("ee_position", tuple(typed))
+        else:
+            self._revert_field("ee_position")
+
+    def _on_rpy(self, event: viser.GuiEvent, key: str, field: str) -> None:
+        if self.gate.spectator(event):
+            self.shown.forget(key)
+            return
+
+        def send() -> None:
+            rpy = finite_vector(event.target.value, "roll, pitch, yaw")
+            self.loop.update_targets(**{field: matrix_from_rpy_deg(rpy)})
+
+        if self.gate.command(event, send):
+            self.last_edit[key] = time.monotonic()
+        else:
+            self._revert_field(key)
+
+    def _revert_field(self, key: str) -> None:
+        """After a rejected edit: the publisher writes the last valid value back."""
+        self.shown.forget(key)
+        self.last_edit.pop(key, None)
+
+    def _on_preset(self, event: viser.GuiEvent) -> None:
+        if self.gate.spectator(event):
+            return
+        if event.target.value == "Stop":
+            self.gate.command(event, self.loop.set_motion, None)
+            return
+        if event.target.value != "Start":
+            self.gate.notify(event, "Rejected", f"unknown action {event.target.value!r}")
+            return
+
+        def start() -> None:
+            name = check_preset(self.preset.value)
+            result = self.loop.snapshot.result  # the shoulder as the planner last saw it
+            if result is None or len(result.p_world_joints) == 0:
+                raise AppError("no planner step yet: press Step or Resume first")
+            self.loop.start_preset(name, result.p_world_joints[0])
+
+        if not self.gate.command(event, start):
+            self.preset.value = PRESET_NAMES[0]
+
+    def _on_obstacle_radius(self, event: viser.GuiEvent) -> None:
+        radius = self.loop.snapshot.targets.obstacle_radius
+        if self.gate.spectator(event):
+            self.obstacle_radius.value = float(radius)
+            return
+        if not self.gate.command(
+            event, self.loop.update_targets, obstacle_radius=event.target.value
+        ):
+            self.obstacle_radius.value = float(radius)
+
+    def _on_ghost(self, event: viser.GuiEvent) -> None:
+        def shown_ghost() -> str:
+            ghost = self.loop.snapshot.ghost
+            return GHOST_OFF if ghost is None else ghost.solver
+
+        if self.gate.spectator(event):
+            self.ghost_solver.value = shown_ghost()
+            return
+        value = self.ghost_solver.value
+        solver = None if value == GHOST_OFF else value
+        if not self.gate.command(event, self.loop.set_ghost_solver, solver):
+            self.ghost_solver.value = shown_ghost()
+
+    def _setting_callback(self, field: str, handle: Any) -> Callable[[viser.GuiEvent], None]:
+        def callback(event: viser.GuiEvent) -> None:
+            if self.gate.spectator(event):
+                handle.value = type(handle.value)(getattr(self.loop.snapshot.settings, field))
+                return
+            if not self.gate.command(event, self.loop.update_settings, **{field: handle.value}):
+                # Keep the last valid value (the loop kept it too).
+                handle.value = type(handle.value)(getattr(self.loop.snapshot.settings, field))
+
+        return callback
+
+    def _limit_callback(
+        self, i: int, slider: viser.GuiMultiSliderHandle, scale: float
+    ) -> Callable[[viser.GuiEvent], None]:
+        def callback(event: viser.GuiEvent) -> None:
+            snap = self.loop.snapshot
+            if self.gate.spectator(event):
+                slider.value = (snap.lower[i] * scale, snap.upper[i] * scale)
+                return
+            lo, hi = (float(v) / scale for v in slider.value)
+            # The slider rounds to its step: clamp into the URDF range before sending
+            # (only a rounding's worth: a client sending far-out values is rejected).
+            step = 1.0 / scale
+            if self.robot.lower[i] - step <= lo < self.robot.lower[i]:
+                lo = float(self.robot.lower[i])
+            if self.robot.upper[i] < hi <= self.robot.upper[i] + step:
+                hi = float(self.robot.upper[i])
+            if not self.gate.command(event, self.loop.set_joint_range, i, lo, hi):
+                slider.value = (snap.lower[i] * scale, snap.upper[i] * scale)
+                self.shown.forget(f"limit:{i}")
+
+        return callback
+
+    # ------------------------------------------------------------------ clients
+
+    def _on_connect(self, client: viser.ClientHandle) -> None:
+        # viser runs connect and disconnect callbacks concurrently (thread pool): a tab
+        # handle may be entered by one thread at a time, and a client may be gone before
+        # its connect callback runs. Both callbacks change roles under one lock.
+        with self._connect_lock:
+            if client.client_id in self._gone:  # it left before this callback ran
+                self._gone.discard(client.client_id)
+                return
+            self.roles.add(client.client_id)
+            with self.tab_control:
+                handle = client.gui.add_markdown(self.roles.describe(client.client_id), order=-1.0)
+            self._role_handles[client.client_id] = handle
+        self._refresh_roles()
+
+    def _on_disconnect(self, client: viser.ClientHandle) -> None:
+        with self._connect_lock:
+            self.roles.remove(client.client_id)
+            if self._role_handles.pop(client.client_id, None) is None:
+                self._gone.add(client.client_id)  # its connect callback has not run yet
+        self.gate.forget_client(client.client_id)
+        self.scene.forget_client(client.client_id)
+        self._refresh_roles()
+
+    def _refresh_roles(self) -> None:
+        for client_id, handle in list(self._role_handles.items()):
+            try:
+                handle.content = self.roles.describe(client_id)
+            except Exception:  # a client disconnecting concurrently
+                log.debug("role update failed", exc_info=True)

@@ -1,0 +1,309 @@
+"""The 30 Hz refresh: read the loop's latest snapshot, update scene and panel, format text.
+
+:class:`Publisher` runs in its own thread at ``publish_rate`` (frames are skipped, never
+queued, when publishing is slow). Every frame poses the robot; plots, trail and the
+constraint markers refresh at 10 Hz, the panel's text at 4 Hz. Everything shown comes
+from the snapshot (the planner's :class:`StepResult`): nothing is recomputed here.
+"""
+
+from __future__ import annotations
+
+import collections
+import logging
+import threading
+import time
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from ..loop.messages import Snapshot
+from ..loop.statistics import LoopStats
+from .gate import rpy_deg
+
+if TYPE_CHECKING:
+    from .panel import SandboxGui
+
+log = logging.getLogger(__name__)
+
+PLOT_SECONDS = 10.0  # [s] of history in the live plots
+NOTICE_SECONDS = 10.0  # [s] a loop notice stays in the status panel
+TRAIL_POINTS = 300
+UNITS = {"joint_position": "rad", "joint_velocity": "rad/s", "clearance": "m"}
+
+
+class Publisher:
+    """Refreshes a :class:`~.panel.SandboxGui` (scene and panel) from its loop."""
+
+    def __init__(self, gui: SandboxGui, publish_rate: float = 30.0) -> None:
+        self.gui = gui
+        self.loop = gui.loop
+        self.publish_rate = float(publish_rate)
+        self.count = 0  # frames published
+        self._history: collections.deque[tuple[float, ...]] = collections.deque(
+            maxlen=int(PLOT_SECONDS * 10)
+        )
+        self._trail: collections.deque[np.ndarray] = collections.deque(maxlen=TRAIL_POINTS)
+        self._last_slow = 0.0
+        self._last_plot = 0.0
+        self._thread: threading.Thread | None = None
+        self._stop = threading.Event()
+
+    # ------------------------------------------------------------------ thread
+
+    def start(self) -> None:
+        self._stop.clear()
+        self._thread = threading.Thread(target=self._run, name="publisher", daemon=True)
+        self._thread.start()
+
+    def stop(self) -> None:
+        self._stop.set()
+        if self._thread is not None:
+            self._thread.join(2.0)
+            self._thread = None
+
+    def _run(self) -> None:
+        period = 1.0 / self.publish_rate
+        t0 = time.perf_counter()
+        k = 0
+        while not self._stop.is_set():
+            k += 1
+            try:
+                self.publish()
+            except Exception:  # keep publishing; a client may have left mid-update
+                log.exception("publishing failed")
+            now = time.perf_counter()
+            deadline = t0 + k * period
+            if deadline < now:  # publishing is slow: skip frames, never queue them
+                k = int((now - t0) / period) + 1
+                deadline = t0 + k * period
+            self._stop.wait(deadline - now)
+
+    # ------------------------------------------------------------------ frames
+
+    def clear_history(self) -> None:
+        """Forget the plotted history and the trail (after a reset)."""
+        self._trail.clear()
+        self._history.clear()
+
+    def publish(self) -> None:
+        """Refresh the scene and panel from the loop's latest snapshot."""
+        gui = self.gui
+        snap = self.loop.snapshot
+        now = time.monotonic()
+        self.count += 1
+        with gui.server.atomic():
+            gui.scene.update(snap, gui.shown)
+        if snap.result is not None:
+            self._trail.append(snap.result.p_world_ee)
+        if now - self._last_plot >= 0.1:
+            self._last_plot = now
+            self._publish_plots(snap)
+            gui.scene.draw_trail(np.array(self._trail))
+            self._publish_constraints(snap)
+        gui.gate.show_notice(snap, now)
+        if now - self._last_slow >= 0.25:
+            self._last_slow = now
+            self._publish_panel(snap, now)
+
+    def _publish_constraints(self, snap: Snapshot) -> None:
+        levels: dict[str, float] = {}
+        rows = []
+        if snap.result is not None:
+            c = snap.result.constraints
+            for name, kind, margin, h in zip(c.names, c.kinds, c.margin, c.activation, strict=True):
+                token = name.split(" ")[0].split("–")[0]
+                level = 2.0 if (h >= 1.0 or margin <= 0.0) else (1.0 if h > 0.0 else 0.0)
+                levels[token] = max(levels.get(token, 0.0), level)
+                if h > 0.0:
+                    rows.append((h, name, kind, margin))
+        self.gui.scene.color_markers(levels, self.gui.shown)
+        self.gui.shown.set(
+            "constraints", self.gui.constraint_list, "content", constraint_text(rows)
+        )
+
+    def _publish_plots(self, snap: Snapshot) -> None:
+        result, ghost = snap.result, snap.ghost
+        if result is not None:
+            gr = ghost.result if ghost is not None else None
+            c = result.constraints
+            act = {"joint_position": 0.0, "joint_velocity": 0.0, "clearance": 0.0}
+            for kind, h in zip(c.kinds, c.activation, strict=True):
+                if kind in act:
+                    act[kind] = max(act[kind], float(h))
+            self._history.append(
+                (
+                    snap.t,
+                    attitude_deg(result),
+                    attitude_deg(gr),
+                    ee_mm(result),
+                    ee_mm(gr),
+                    *act.values(),
+                    float(np.linalg.norm(snap.dtheta)),
+                    float(np.linalg.norm(ghost.dtheta)) if ghost is not None else 0.0,
+                    snap.momentum_residual,
+                )
+            )
+        if len(self._history) >= 2:
+            # Row copies: viser sends the arrays' buffers, so they must be contiguous.
+            h = np.ascontiguousarray(np.array(self._history, dtype=np.float64).T)
+            t, plots = h[0], self.gui.plots
+            plots["attitude"].data = (t, h[1], h[2])
+            plots["ee"].data = (t, h[3], h[4])
+            plots["activation"].data = (t, h[5], h[6], h[7])
+            plots["speed"].data = (t, h[8], h[9])
+            plots["momentum"].data = (t, h[10])
+
+    def _publish_panel(self, snap: Snapshot, now: float) -> None:
+        gui, shown = self.gui, self.gui.shown
+        stats = self.loop.stats()
+        notice_fresh = now - gui.gate.notice_shown_at < NOTICE_SECONDS
+        running = getattr(self.loop, "running", True)
+        status = status_text(snap, stats, running, notice_fresh, gui.gate.last_message)
+        shown.set("status", gui.status, "content", status)
+
+        # Numeric target fields follow the targets unless the user just typed in them.
+        t = snap.targets
+        recent = {k for k, v in gui.last_edit.items() if now - v < 1.5}
+        for key, handle, value in (
+            ("ee_position", gui.ee_position, tuple(np.round(t.p_world_ee, 4))),
+            ("ee_rpy", gui.ee_rpy, tuple(np.round(rpy_deg(t.R_world_ee), 2))),
+            ("base_rpy", gui.base_rpy, tuple(np.round(rpy_deg(t.R_world_base), 2))),
+        ):
+            if key not in recent:
+                shown.set(key, handle, "value", value, 1e-3)
+        for key, handle in gui.limit_sliders.items():
+            scale = np.rad2deg(1.0) if gui.robot.joints[key].kind != "prismatic" else 1.0
+            value = (float(snap.lower[key] * scale), float(snap.upper[key] * scale))
+            if abs(handle.value[0] - value[0]) > 0.3 or abs(handle.value[1] - value[1]) > 0.3:
+                shown.set(f"limit:{key}", handle, "value", value, 1e-3)
+        shown.set("algorithm", gui.algorithm, "value", snap.settings.solver)
+        shown.set("joint_table", gui.joint_table, "content", joint_text(gui.robot, snap))
+        shown.set("ghost", gui.ghost_status, "content", ghost_text(snap))
+        shown.set("teaching", gui.teaching, "content", teaching_text(snap))
+        clients = len(gui.roles.clients)
+        shown.set("loop", gui.loop_stats, "content", loop_text(stats, self.publish_rate, clients))
+
+
+# ----------------------------------------------------------------------------- formatting
+
+
+def attitude_deg(result: Any) -> float:
+    return float(np.rad2deg(np.linalg.norm(result.attitude_error))) if result else 0.0
+
+
+def ee_mm(result: Any) -> float:
+    return float(1e3 * np.linalg.norm(result.ee_position_error)) if result else 0.0
+
+
+def status_text(
+    snap: Snapshot, stats: LoopStats, running: bool, notice_fresh: bool, message: str
+) -> str:
+    result, s = snap.result, snap.settings
+    lines = [
+        f"**t = {snap.t:.2f} s** · solver **{s.solver}** · "
+        + ("⏸ paused" if snap.paused else "▶ running")
+    ]
+    if result is not None:
+        lines.append(
+            f"attitude error {attitude_deg(result):.3f}° · ee error {ee_mm(result):.1f} mm"
+        )
+        if result.ee_out_of_reach:
+            lines.append("⚠ **target out of reach**: the arm stretches toward it as far as it can")
+        if result.hard_stage_engaged:
+            lines.append("hard stage engaged (command clipped to the bounds)")
+    if not running:
+        lines.append("⚠ **the control loop is not running** (see the server log)")
+    if stats.behind:
+        lines.append(f"⚠ **control loop behind** ({stats.overruns} overruns)")
+    if snap.error:
+        lines.append(f"⚠ planner: {snap.error} (arm held)")
+    if snap.notice is not None and notice_fresh:
+        lines.append(f"⚠ {snap.notice.text}")
+    if message:
+        lines.append(message)
+    return "\n\n".join(lines)
+
+
+def constraint_text(rows: list[tuple[float, str, str, float]]) -> str:
+    """The active constraints ``(h, name, kind, margin)`` as a table, most active first."""
+    if not rows:
+        return "no active constraint"
+    rows = sorted(rows, key=lambda r: -r[0])
+    lines = ["| constraint | kind | margin | activation |", "|---|---|---|---|"]
+    for h, name, kind, margin in rows[:20]:
+        state = "at limit" if (h >= 1.0 or margin <= 0.0) else "in buffer"
+        lines.append(
+            f"| {name} | {kind} | {margin:+.4f} {UNITS.get(kind, '')} | {h:.2f} ({state}) |"
+        )
+    return f"**Active constraints ({len(rows)})**\n\n" + "\n".join(lines)
+
+
+def joint_text(robot: Any, snap: Snapshot) -> str:
+    theta = robot.theta(snap.q)
+    rows = ["| joint | θ | range |", "|---|---|---|"]
+    for i, joint in enumerate(robot.joints):
+        degrees = joint.kind != "prismatic"
+        scale, unit = (np.rad2deg(1.0), "°") if degrees else (1.0, " m")
+        rows.append(
+            f"| {joint.name} | {theta[i] * scale:+.1f}{unit} | "
+            f"[{snap.lower[i] * scale:.1f}, {snap.upper[i] * scale:.1f}]{unit} |"
+        )
+    return "\n".join(rows)
+
+
+def ghost_text(snap: Snapshot) -> str:
+    ghost = snap.ghost
+    if ghost is None:
+        return "Ghost robot: off"
+    text = f"Ghost robot (translucent blue): **{ghost.solver}**, same targets"
+    if ghost.result is not None:
+        text += (
+            f"\n\nattitude error {attitude_deg(ghost.result):.3f}° · "
+            f"ee error {ee_mm(ghost.result):.1f} mm"
+        )
+    if ghost.error:
+        text += f"\n\n⚠ {ghost.error}"
+    return text
+
+
+def loop_text(st: LoopStats, publish_rate: float, clients: int) -> str:
+    pct = 100.0 * st.achieved_rate / st.target_rate if st.target_rate else 0.0
+    lines = [
+        f"target rate **{st.target_rate:.0f} Hz** · achieved **{st.achieved_rate:.1f} Hz** "
+        f"({pct:.1f} %)",
+        f"step time median **{st.step_median_us:.0f} µs** · p99 **{st.step_p99_us:.0f} µs**"
+        f" · max {st.step_max_us:.0f} µs",
+        f"overruns {st.overruns} · skipped deadlines {st.skipped} · late ticks "
+        f"{st.late_ticks} · longest gap {st.max_stall_ms:.1f} ms",
+        f"simulated time lags wall time by {st.lag_s * 1e3:.1f} ms · planner errors {st.errors}",
+        f"publishing at {publish_rate:.0f} Hz to {clients} client(s)",
+    ]
+    if st.behind:
+        lines.insert(0, "⚠ **the control loop is behind real time**")
+    return "\n\n".join(lines)
+
+
+def teaching_text(snap: Snapshot) -> str:
+    info = snap.teaching
+    if info is None:
+        return "teaching information not available yet"
+
+    def fmt(a: np.ndarray) -> str:
+        return ", ".join(f"{v:.3g}" for v in np.asarray(a))
+
+    near = info.as_distance < 0.1
+    return "\n\n".join(
+        [
+            "**DOF budget**",
+            f"n = {info.n} joints · primary (base attitude) {info.primary_dim} · "
+            f"end effector {info.ee_dim} · remaining redundancy **{info.redundancy}**",
+            "**Singular values**",
+            f"J_b: [{fmt(info.sigma_J_b)}]",
+            f"J_g: [{fmt(info.sigma_J_g)}]",
+            f"J_g P: [{fmt(info.sigma_J_gP)}]",
+            f"**Algorithmic-singularity distance** σ(J_g P)/σ_min(J_g) = {info.as_distance:.3f}"
+            + (" — ⚠ close to an algorithmic singularity" if near else ""),
+            f"**Running law** ({snap.settings.solver})",
+            info.equation,
+        ]
+    )

@@ -1,0 +1,326 @@
+"""The sandbox's 3-D scene: the robot (and its ghost) posed from ``q``, the target gizmos,
+the obstacle, the trail and the constraint markers.
+
+Scene posing reads only the snapshot: the base pose and joint angles from ``q``, the
+end-effector positions for the trail from the planner's :class:`StepResult`; the
+gizmos' drags become loop commands through the :class:`~.gate.ClientGate`.
+"""
+
+from __future__ import annotations
+
+import time
+from typing import Any
+
+import numpy as np
+import viser
+import yourdfpy
+from viser.extras import ViserUrdf
+
+from space_teleop.planner.lie import quat_wxyz_from_matrix
+from space_teleop.planner.model import RobotModel
+
+from ..loop.messages import Snapshot
+from .gate import ClientGate, finite_vector, rotation_from_wxyz
+from .viser_internals import urdf_joint_frames
+
+GREEN = (60, 180, 75)  # inactive
+AMBER = (255, 170, 0)  # in its buffer zone
+RED = (220, 40, 40)  # at (or past) the limit
+CAMERA = {"position": (1.2, -5.6, 3.0), "look_at": (1.9, 0.0, 0.3), "up": (0.0, 0.0, 1.0)}
+
+
+class Shown:
+    """The last value written to each handle attribute: write only on change (saves
+    websocket traffic); forgetting a key makes the next publish write it again."""
+
+    def __init__(self) -> None:
+        self._values: dict[str, Any] = {}
+
+    def set(self, key: str, handle: Any, attr: str, value: Any, tol: float = 1e-6) -> None:
+        """Write ``handle.attr = value`` only when it changed."""
+        old = self._values.get(key)
+        if old is not None:
+            if isinstance(value, str | bool):
+                if old == value:
+                    return
+            elif np.shape(old) == np.shape(value) and (
+                np.max(np.abs(np.subtract(old, value)), initial=0.0) <= tol
+            ):
+                return
+        setattr(handle, attr, value)
+        self.remember(key, value)
+
+    def get(self, key: str) -> Any:
+        return self._values.get(key)
+
+    def remember(self, key: str, value: Any) -> None:
+        self._values[key] = value.copy() if isinstance(value, np.ndarray) else value
+
+    def forget(self, key: str) -> None:
+        self._values.pop(key, None)
+
+
+def load_urdf(robot: RobotModel) -> yourdfpy.URDF:
+    """The robot's URDF with meshes, resolved by the robot's own (safe) mesh resolver."""
+
+    def handler(fname: str) -> str:  # yourdfpy passes the name as keyword ``fname``
+        return robot.resolve_mesh(fname)
+
+    return yourdfpy.URDF.load(str(robot.urdf_path), filename_handler=handler)
+
+
+def base_wxyz(q: np.ndarray) -> np.ndarray:
+    """The base orientation of configuration ``q`` as viser's (w, x, y, z)."""
+    return np.array([q[6], q[3], q[4], q[5]])  # pinocchio stores (x, y, z, w)
+
+
+class Scene:
+    """Builds the scene on ``server``; :meth:`update` poses it from a snapshot."""
+
+    def __init__(self, server: viser.ViserServer, robot: RobotModel, snap: Snapshot) -> None:
+        s = server.scene
+        self.robot = robot
+        self.dragging: dict[str, int | None] = {}  # gizmo key -> client id
+        self.stale_drags: set[str] = set()  # gizmos dragged across a reset: ignored
+        server.initial_camera.position = CAMERA["position"]
+        server.initial_camera.look_at = CAMERA["look_at"]
+        server.initial_camera.up = CAMERA["up"]
+        s.set_up_direction("+z")
+        s.add_grid("/grid", width=8.0, height=8.0, position=(1.0, 0.0, -1.0))
+        s.add_frame("/world_axes", axes_length=0.3, axes_radius=0.01)
+        self.base_frame = s.add_frame("/base", axes_length=0.5, axes_radius=0.012)
+        self.urdf_vis = ViserUrdf(server, load_urdf(robot), root_node_name="/base")
+        self.ghost_frame = s.add_frame("/ghost_base", show_axes=False, visible=False)
+        self.ghost_vis = ViserUrdf(
+            server,
+            load_urdf(robot),
+            root_node_name="/ghost_base",
+            mesh_color_override=(0.35, 0.6, 1.0, 0.35),
+        )
+        t = snap.targets
+        self.ee_gizmo = s.add_transform_controls(
+            "/targets/ee",
+            scale=0.35,
+            position=t.p_world_ee,
+            wxyz=quat_wxyz_from_matrix(t.R_world_ee),
+            depth_test=False,
+        )
+        base_position = snap.q[0:3].copy()
+        self.desired_base = s.add_frame(
+            "/targets/base_desired",
+            axes_length=0.7,
+            axes_radius=0.006,
+            origin_radius=0.02,
+            position=base_position,
+            wxyz=quat_wxyz_from_matrix(t.R_world_base),
+        )
+        self.base_gizmo = s.add_transform_controls(
+            "/targets/base_attitude",
+            scale=1.3,
+            disable_axes=True,
+            disable_sliders=True,
+            position=base_position,
+            wxyz=quat_wxyz_from_matrix(t.R_world_base),
+            depth_test=False,
+        )
+        self.obstacle_gizmo = s.add_transform_controls(
+            "/obstacle", scale=0.3, disable_rotations=True, position=t.obstacle_center
+        )
+        self.obstacle_sphere = s.add_icosphere(
+            "/obstacle/sphere", radius=t.obstacle_radius, color=(200, 60, 200), opacity=0.35
+        )
+        self.trail = s.add_line_segments(
+            "/trail", points=np.zeros((1, 2, 3)), colors=(255, 200, 0), thickness=0.008
+        )
+        # Constraint markers: one sphere per joint and per arm link, children of the
+        # URDF's link frames so they move with the arm at no publishing cost.
+        self.poser = UrdfPoser(self.urdf_vis, robot)
+        self.ghost_poser = UrdfPoser(self.ghost_vis, robot)
+        self.joint_markers: dict[str, Any] = {}  # joint name -> sphere
+        self.link_markers: dict[str, Any] = {}  # link name -> sphere
+        for name, (frame_name, child_offset, link) in self.poser.frames.items():
+            self.joint_markers[name] = s.add_icosphere(
+                f"{frame_name}/marker_joint", radius=0.055, color=GREEN, opacity=0.8
+            )
+            self.link_markers[link] = s.add_icosphere(
+                f"{frame_name}/marker_link",
+                radius=0.04,
+                color=GREEN,
+                opacity=0.8,
+                position=0.5 * child_offset,
+            )
+        self.gizmos = {
+            "ee": self.ee_gizmo,
+            "base": self.base_gizmo,
+            "obstacle": self.obstacle_gizmo,
+        }
+
+    # ------------------------------------------------------------------ drags
+
+    def wire_gizmos(
+        self, gate: ClientGate, loop: Any, shown: Shown, last_edit: dict[str, float]
+    ) -> None:
+        """Drags become target commands (from a driver; a spectator's are reverted)."""
+        self._shown = shown
+        for key, gizmo in self.gizmos.items():
+            self._wire(gizmo, key, gate, loop, last_edit)
+
+    def _wire(self, gizmo: Any, key: str, gate: ClientGate, loop: Any, last_edit: dict) -> None:
+        @gizmo.on_update
+        def _(event: viser.TransformControlsEvent) -> None:
+            phase = getattr(event, "phase", "update")
+            if phase == "start":
+                self.dragging[key] = event.client_id
+                self.stale_drags.discard(key)
+            elif phase == "end":
+                self.dragging.pop(key, None)
+                if key in self.stale_drags:  # the drag that a reset interrupted ends
+                    self.stale_drags.discard(key)
+                    self.revert_gizmo(key)
+                    return
+            if event.client_id is None:
+                return  # a server-side pose write
+            if not gate.roles.may_drive(event.client_id):
+                self.dragging.pop(key, None)
+                self.revert_gizmo(key)  # publisher puts it back
+                return
+            if key in self.stale_drags:
+                return  # a drag started before a reset: its updates are stale
+
+            def send() -> None:
+                position = finite_vector(gizmo.position, f"{key} gizmo position")
+                R = rotation_from_wxyz(gizmo.wxyz)
+                if key == "ee":
+                    loop.update_targets(p_world_ee=position, R_world_ee=R)
+                elif key == "base":
+                    loop.update_targets(R_world_base=R)
+                else:
+                    loop.update_targets(obstacle_center=position)
+
+            if gate.command(event, send):
+                if key == "ee":
+                    last_edit["ee_gizmo"] = time.monotonic()
+            else:
+                self.revert_gizmo(key)
+
+    def revert_gizmo(self, key: str) -> None:
+        """Forget what the gizmo shows: the publisher writes the loop's targets back."""
+        for suffix in ("", "_wxyz"):
+            self._shown.forget(f"gizmo:{key}{suffix}")
+
+    def interrupt_drags(self) -> None:
+        """After a reset: a drag in progress started from the old targets; ignore it
+        until it ends."""
+        self.stale_drags.update(self.dragging)
+        for key in list(self.dragging):
+            self.revert_gizmo(key)
+
+    def forget_client(self, client_id: int) -> None:
+        """A client left mid-drag: its targets stay where they were; forget the drag."""
+        for key, owner in list(self.dragging.items()):
+            if owner == client_id:
+                self.dragging.pop(key, None)
+
+    # ------------------------------------------------------------------ posing
+
+    def update(self, snap: Snapshot, shown: Shown) -> None:
+        """Pose the robot, the ghost, the desired base frame, the gizmos and the obstacle."""
+        q, t = snap.q, snap.targets
+        self.base_frame.position = q[0:3]
+        self.base_frame.wxyz = base_wxyz(q)
+        self.poser.update(self.robot.theta(q))
+        if snap.ghost is not None:
+            self.ghost_frame.position = snap.ghost.q[0:3]
+            self.ghost_frame.wxyz = base_wxyz(snap.ghost.q)
+            self.ghost_poser.update(self.robot.theta(snap.ghost.q))
+        shown.set("ghost_visible", self.ghost_frame, "visible", snap.ghost is not None)
+
+        wxyz_base_target = quat_wxyz_from_matrix(t.R_world_base)
+        shown.set("desired_pos", self.desired_base, "position", q[0:3], 1e-4)
+        shown.set("desired_wxyz", self.desired_base, "wxyz", wxyz_base_target, 1e-5)
+        if "base" not in self.dragging:
+            shown.set("gizmo:base", self.base_gizmo, "position", q[0:3], 1e-4)
+            shown.set("gizmo:base_wxyz", self.base_gizmo, "wxyz", wxyz_base_target, 1e-5)
+        if "ee" not in self.dragging:
+            shown.set("gizmo:ee", self.ee_gizmo, "position", t.p_world_ee, 1e-5)
+            wxyz_ee = quat_wxyz_from_matrix(t.R_world_ee)
+            shown.set("gizmo:ee_wxyz", self.ee_gizmo, "wxyz", wxyz_ee, 1e-5)
+        if "obstacle" not in self.dragging:
+            shown.set("gizmo:obstacle", self.obstacle_gizmo, "position", t.obstacle_center, 1e-5)
+        shown.set("obstacle_r", self.obstacle_sphere, "radius", float(t.obstacle_radius), 1e-4)
+
+    def color_markers(self, levels: dict[str, float], shown: Shown) -> None:
+        """Marker colours from activation levels (0 inactive, 1 in buffer, 2 at the limit)."""
+        colors = {0.0: GREEN, 1.0: AMBER, 2.0: RED}
+        for name, handle in (*self.joint_markers.items(), *self.link_markers.items()):
+            shown.set(f"marker:{name}", handle, "color", colors[levels.get(name, 0.0)])
+
+    def draw_trail(self, points: np.ndarray) -> None:
+        """The end effector's recent positions (k, 3) as line segments."""
+        if len(points) >= 2:
+            self.trail.points = np.stack((points[:-1], points[1:]), axis=1)
+
+
+def _quat_mul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Hamilton product of (w, x, y, z) quaternions."""
+    aw, ax, ay, az = a
+    bw, bx, by, bz = b
+    return np.array(
+        [
+            aw * bw - ax * bx - ay * by - az * bz,
+            aw * bx + ax * bw + ay * bz - az * by,
+            aw * by - ax * bz + ay * bw + az * bx,
+            aw * bz + ax * by - ay * bx + az * bw,
+        ]
+    )
+
+
+class UrdfPoser:
+    """Sets only the actuated joint frames of a :class:`ViserUrdf` (fast path).
+
+    ``ViserUrdf.update_cfg`` recomputes every frame through yourdfpy; at 30–60 Hz that
+    costs the control loop GIL time, so this writes the few moving frames directly.
+    Falls back to ``update_cfg`` if viser's internals differ.
+    """
+
+    def __init__(self, vis: ViserUrdf, robot: RobotModel) -> None:
+        self.vis = vis
+        self.robot = robot
+        self.frames: dict[str, tuple[str, np.ndarray, str]] = {}  # joint -> (node, offset, link)
+        self._items: list[tuple[Any, int, str, np.ndarray, np.ndarray, np.ndarray, np.ndarray]] = []
+        joints, frames, self._urdf_names = urdf_joint_frames(vis)
+        by_name = {j.name: (j, f) for j, f in zip(joints, frames, strict=False)}
+        for i, name in enumerate(robot.joint_names):
+            if name not in by_name:
+                self._items = []
+                break
+            joint, frame = by_name[name]
+            origin = np.eye(4) if joint.origin is None else np.asarray(joint.origin)
+            axis = np.asarray(joint.axis if joint.axis is not None else (1.0, 0.0, 0.0), float)
+            q_origin = quat_wxyz_from_matrix(origin[:3, :3])
+            self._items.append(
+                (frame, i, joint.type, q_origin, origin[:3, :3], origin[:3, 3].copy(), axis)
+            )
+            children = [j for j in joints if j.parent == joint.child]
+            offset = (
+                np.asarray(children[0].origin)[:3, 3].copy()
+                if children and children[0].origin is not None
+                else np.zeros(3)
+            )
+            self.frames[name] = (frame.name, offset, joint.child)
+
+    def update(self, theta: np.ndarray) -> None:
+        if not self._items:
+            order = [self.robot.joint_names.index(n) for n in self._urdf_names]
+            self.vis.update_cfg(theta[order])
+            return
+        for frame, i, kind, q_origin, R_origin, t_origin, axis in self._items:
+            angle = float(theta[i])
+            if kind == "prismatic":
+                frame.wxyz = q_origin
+                frame.position = t_origin + R_origin @ (axis * angle)
+            else:
+                half = 0.5 * angle
+                q_joint = np.concatenate(([np.cos(half)], np.sin(half) * axis))
+                frame.wxyz = _quat_mul(q_origin, q_joint)
+                frame.position = t_origin
