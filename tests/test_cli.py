@@ -10,6 +10,7 @@ from pathlib import Path
 
 import pytest
 
+from space_teleop.app.bench import TARGETS
 from space_teleop.app.cli import SUBCOMMANDS
 
 
@@ -33,9 +34,10 @@ def test_console_script_from_another_directory(tmp_path):
     assert proc.stdout.split() == ["7", "True", "ee"]
 
 
-@pytest.mark.parametrize("command", sorted(SUBCOMMANDS))
+@pytest.mark.parametrize("command", [*sorted(SUBCOMMANDS), *(f"bench {t}" for t in TARGETS)])
 def test_every_subcommand_has_help(command, tmp_path):
-    proc = _run([sys.executable, "-m", "space_teleop.app.cli", command, "--help"], tmp_path)
+    args = [sys.executable, "-m", "space_teleop.app.cli", *command.split(), "--help"]
+    proc = _run(args, tmp_path)
     assert proc.returncode == 0, proc.stderr
     assert "usage:" in proc.stdout
 

@@ -236,3 +236,23 @@ def test_loop_process_runs_the_same_loop_in_a_child(space_robot: RobotModel) -> 
     finally:
         loop.stop()
     assert not loop.running
+
+
+def test_joint_ranges_are_checked_once_before_they_are_queued() -> None:
+    """check_joint_range is the loop's one range check (the loop process's parent runs
+    it before sending); a continuous joint has no range to set."""
+    from conftest import load_six_dof
+
+    from space_teleop.app.loop import check_joint_range
+
+    robot = load_six_dof()
+    continuous = next(i for i, j in enumerate(robot.joints) if not j.bounded)
+    with pytest.raises(InvalidJointRange, match="continuous"):
+        check_joint_range(robot, continuous, -1.0, 1.0)
+    bounded = next(i for i, j in enumerate(robot.joints) if j.bounded)
+    lo, hi = float(robot.lower[bounded]), float(robot.upper[bounded])
+    assert check_joint_range(robot, bounded, lo - 1e-12, hi + 1e-12) == (lo, hi)  # rounding
+    loop = ControlLoop(robot, planner_factory=fake_factory)
+    with pytest.raises(InvalidJointRange, match="continuous"):
+        loop.set_joint_range(continuous, -1.0, 1.0)
+    assert not loop._pending  # nothing was queued
