@@ -34,7 +34,7 @@ def wait_for(condition: Callable[[], bool], timeout: float = 10.0, what: str = "
 
 @pytest.fixture(scope="module")
 def sandbox(space_robot: RobotModel) -> Iterator[Sandbox]:
-    # 250 Hz: these tests check function, not timing (bench_loop does), and the browser's
+    # 250 Hz: these tests check function, not timing (bench loop does), and the browser's
     # software renderer needs the CPU more than the loop does here.
     sb = Sandbox(space_robot, port=free_port(), rate=250.0)
     sb.start()

@@ -30,3 +30,25 @@ def test_compare_rejects_unknown_solver(tmp_path: Path, capsys):
     assert main(["compare", "--algorithms", "magic", "--out", str(tmp_path / "x")]) == 2
     assert "unknown algorithm 'magic'" in capsys.readouterr().err
     assert not (tmp_path / "x").exists()
+
+
+def test_readme_table_is_the_generated_one(tmp_path: Path):
+    """The README quotes compare's overview table; --readme rewrites it from a run."""
+    from space_teleop.app.headless.compare import README_BEGIN, overview_table
+
+    root = Path(__file__).resolve().parents[1]
+    committed = (root / "static" / "comparison.md").read_text()
+    readme = (root / "README.md").read_text()
+    assert f"{README_BEGIN}\n{overview_table(committed)}<!--" in readme
+    scenarios = root / "app" / "scenarios" / "README.md"
+    assert "988 rad/s" not in scenarios.read_text()  # no stale copy of the figures
+
+    mine = tmp_path / "notes.md"
+    mine.write_text(f"intro\n{README_BEGIN}\n| old |\n<!-- end of generated table -->\nrest\n")
+    args = ["compare", "--scenarios", "reach-return", "--algorithms", "hybrid,ee-only"]
+    out = tmp_path / "cmp"
+    assert main([*args, "--duration", "0.2", "--out", str(out), "--readme", str(mine)]) == 0
+    text = mine.read_text()
+    assert "| old |" not in text and text.startswith("intro\n") and text.endswith("rest\n")
+    assert overview_table((out / "comparison.md").read_text()) in text
+    assert "| reach-return | " in text
