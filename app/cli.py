@@ -10,10 +10,11 @@ clear line and a non-zero exit status (no traceback).
 from __future__ import annotations
 
 import argparse
-import importlib
 import sys
 
 from space_teleop.planner.errors import SpaceTeleopError
+
+from .options import add_subcommands
 
 # subcommand -> (module, one-line help)
 SUBCOMMANDS: dict[str, tuple[str, str]] = {
@@ -39,12 +40,7 @@ def build_parser() -> argparse.ArgumentParser:
             "With no subcommand, starts the sandbox on http://127.0.0.1:8080."
         ),
     )
-    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
-    for name, (module_name, help_text) in SUBCOMMANDS.items():
-        sub_parser = sub.add_parser(name, help=help_text, description=help_text)
-        module = importlib.import_module(module_name)
-        module.add_arguments(sub_parser)
-        sub_parser.set_defaults(_run=module.run)
+    add_subcommands(parser, SUBCOMMANDS, "command", "COMMAND")
     return parser
 
 

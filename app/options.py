@@ -1,5 +1,8 @@
 """Command-line options shared by the subcommands, defined once, and the one robot loader.
 
+:func:`add_subcommands` builds both levels of subcommands (``space-teleop COMMAND`` and
+``space-teleop bench TARGET``) from a table of modules.
+
 Every subcommand that runs a robot (``serve``, ``simulate``, ``compare``, ``export-demo``
 and each ``bench`` target) calls :func:`add_robot_options` and builds its robot with
 :func:`load_robot`; a new robot option (e.g. ``--arm NAME``) is one more line in each of
@@ -9,12 +12,26 @@ those two functions. ``--rate``, ``--algorithm`` and ``--duration`` are defined 
 from __future__ import annotations
 
 import argparse
+import importlib
 import math
 from pathlib import Path
 
 from space_teleop.planner.model import RobotModel, default_robot, from_urdf
 
 from .errors import AppError, check_regular_file
+
+
+def add_subcommands(
+    parser: argparse.ArgumentParser, table: dict[str, tuple[str, str]], dest: str, metavar: str
+) -> None:
+    """One subparser per ``name -> (module, help)`` of ``table``; each module has
+    ``add_arguments(parser)`` and ``run(args) -> int`` (set as ``args._run``)."""
+    sub = parser.add_subparsers(dest=dest, metavar=metavar)
+    for name, (module_name, help_text) in table.items():
+        sub_parser = sub.add_parser(name, help=help_text, description=help_text)
+        module = importlib.import_module(module_name)
+        module.add_arguments(sub_parser)
+        sub_parser.set_defaults(_run=module.run)
 
 
 def add_robot_options(parser: argparse.ArgumentParser) -> None:

@@ -12,7 +12,8 @@ Each target module has ``add_arguments(parser)`` and ``run(args) -> int``.
 from __future__ import annotations
 
 import argparse
-import importlib
+
+from ..options import add_subcommands
 
 # target -> (module, one-line help); the first is the default
 TARGETS: dict[str, tuple[str, str]] = {
@@ -25,12 +26,7 @@ DEFAULT_TARGET = "planner"
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    sub = parser.add_subparsers(dest="bench_target", metavar="TARGET")
-    for name, (module_name, help_text) in TARGETS.items():
-        target = sub.add_parser(name, help=help_text, description=help_text)
-        module = importlib.import_module(module_name)
-        module.add_arguments(target)
-        target.set_defaults(_run=module.run)
+    add_subcommands(parser, TARGETS, "bench_target", "TARGET")
 
 
 def with_default_target(args: list[str]) -> list[str]:

@@ -20,17 +20,11 @@ from pathlib import Path
 import viser
 
 from ..errors import AppError
-from ..options import (
-    add_algorithm_option,
-    add_duration_option,
-    add_rate_option,
-    add_robot_options,
-    load_robot,
-)
+from ..options import load_robot
 from ..sandbox.scene import CAMERA
 from ..scenarios import load_scenario
 from .output import commit, prepare_out
-from .simulate import add_scenario_option, run_with_progress
+from .simulate import add_run_options, run_with_progress
 
 CLIENT_HTML = Path(viser.__file__).parent / "client" / "build" / "index.html"
 RECORDING = "recording.viser"
@@ -59,13 +53,8 @@ def index_html() -> str:
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    add_scenario_option(parser)
-    add_algorithm_option(parser)
-    add_duration_option(parser, "[s] (default: the scenario's)")
-    add_rate_option(parser)
+    add_run_options(parser)
     parser.add_argument("--fps", type=float, default=20.0, help="recorded frames per second")
-    add_robot_options(parser)
-    parser.add_argument("--out", required=True, type=Path, help="output directory")
 
 
 def export(args: argparse.Namespace) -> dict:

@@ -268,21 +268,23 @@ def write_outputs(result: RunResult, tmp: Path, title: str, plots: bool = True) 
 # ----------------------------------------------------------------------------- CLI
 
 
-def add_scenario_option(parser: argparse.ArgumentParser) -> None:
+def add_run_options(parser: argparse.ArgumentParser) -> None:
+    """What one scenario run takes: scenario, algorithm, duration, rate, robot, --out."""
     parser.add_argument(
         "--scenario",
         required=True,
         help=f"built-in name ({', '.join(BUILTIN)}), its number 1–6, or a scenario file",
     )
-
-
-def add_arguments(parser: argparse.ArgumentParser) -> None:
-    add_scenario_option(parser)
     add_algorithm_option(parser)
     add_duration_option(parser, "[s] (default: the scenario's)")
     add_rate_option(parser)
-    parser.add_argument("--every", type=int, default=1, help="record every N-th step")
     add_robot_options(parser)
+    parser.add_argument("--out", required=True, type=Path, help="output directory")
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    add_run_options(parser)
+    parser.add_argument("--every", type=int, default=1, help="record every N-th step")
     parser.add_argument("--fps", type=float, default=30.0, help="recording frame rate")
     parser.add_argument("--no-recording", action="store_true", help="skip recording.viser")
     parser.add_argument("--no-plots", action="store_true", help="skip plots.png")
@@ -293,7 +295,6 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="loop: the server's ControlLoop, one Python tick per step; batch: the same "
         "steps in compiled batches; auto (default): batch",
     )
-    parser.add_argument("--out", required=True, type=Path, help="output directory")
 
 
 def run(args: argparse.Namespace) -> int:
