@@ -63,7 +63,11 @@ class ClientGate:
                 restore_value(handle, last_valid["value"])
                 self.notify(event, "Rejected", f"could not apply '{handle.label}'")
                 return
-            last_valid["value"] = handle.value
+            # The callback may have written a valid value back; a message handled
+            # concurrently may have stored another malformed one meanwhile (viser runs
+            # callbacks in a thread pool): that one never becomes the last valid value.
+            current = handle.value
+            last_valid["value"] = current if same_kind(current, value) else value
 
         getattr(handle, kind)(guarded)
 
