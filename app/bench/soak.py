@@ -1,8 +1,8 @@
 """Soak test of the control loop: long random runs, checked at every step.
 
 ``space-teleop bench soak --hours 1`` runs one simulated hour at 1 kHz (3.6
-million steps) through :meth:`~..loop.ControlLoop.run_steps`, the step code the server
-runs in real time, with the real planner on the default robot:
+million steps) through :meth:`~space_teleop.app.loop.ControlLoop.run_steps`, the step
+code the server runs in real time, with the real planner on the default robot:
 
 - the end-effector target wanders between random goals (a new one every 2 s, some
   out of reach) and the base-attitude target wobbles by a few degrees;

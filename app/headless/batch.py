@@ -4,7 +4,7 @@
 step law is the same code as the loop's (the compiled planner step, then the RKMK4
 simulator step, then the momentum residual), only many steps go into one compiled
 call (:func:`~space_teleop.planner.kernels.batch.run_steps`). The ordering matches
-:class:`~..loop.ControlLoop` tick for tick: a joint-range change scheduled at step
+:class:`~space_teleop.app.loop.ControlLoop` tick for tick: a joint-range change scheduled at step
 ``k`` applies before step ``k``; the targets of step ``k`` are the scenario program at
 ``t = k·dt``. Steps run through the Python path (timed for the summary) are: every
 ``SAMPLE_EVERY``-th step, and any step where a pair needs coal (overlapping shapes or

@@ -1,6 +1,6 @@
 """``space-teleop simulate``: run a scenario headless and write trace, summary, plots, recording.
 
-Two engines run the same steps. ``loop`` goes through :class:`~..loop.ControlLoop`
+Two engines run the same steps. ``loop`` goes through :class:`~space_teleop.app.loop.ControlLoop`
 (``run_steps(1)`` per control step, the code the server runs in real time): the
 scenario's target program is the loop's motion, its joint-range changes are loop
 commands applied at their times. ``batch`` (:mod:`.batch`, the default) runs the
@@ -102,9 +102,9 @@ def run_scenario(
 ) -> RunResult:
     """Run ``scenario`` with ``solver``; returns trace and summary.
 
-    ``engine``: ``"loop"`` steps a :class:`~.loop.ControlLoop` (the server's code, one
-    Python tick per step); ``"batch"`` runs the same steps in compiled batches
-    (:mod:`.batch`); ``"auto"`` is batch.
+    ``engine``: ``"loop"`` steps a :class:`~space_teleop.app.loop.ControlLoop` (the
+    server's code, one Python tick per step); ``"batch"`` runs the same steps in
+    compiled batches (:mod:`.batch`); ``"auto"`` is batch.
     """
     if solver not in SOLVER_NAMES:
         raise AppError(f"unknown algorithm '{solver}' (known: {', '.join(SOLVER_NAMES)})")

@@ -3,7 +3,8 @@ forward the command, tell the client that sent it when something is refused.
 
 Callbacks never call the planner: they validate and hand commands to the loop, which
 applies them at its next tick; a command the loop itself later rejects comes back as a
-:class:`~..loop.messages.Notice` in a snapshot and is shown by :meth:`ClientGate.show_notice`.
+:class:`~space_teleop.app.loop.messages.Notice` in a snapshot and is shown by
+:meth:`ClientGate.show_notice`.
 """
 
 from __future__ import annotations
