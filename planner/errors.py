@@ -47,6 +47,34 @@ class InvalidInertia(RobotModelError):
     """A link has zero/negative mass or an inertia tensor that is not physically valid."""
 
 
+class MalformedSRDF(RobotModelError):
+    """The SRDF is missing, not well-formed XML, or not an SRDF."""
+
+
+class UnknownGroupState(RobotModelError):
+    """The requested SRDF group state (home pose) is not in the SRDF."""
+
+
+class UnknownJoint(RobotModelError):
+    """A joint named by the caller (home value, locked joint) is not in the model."""
+
+
+class InvalidHome(RobotModelError):
+    """A home or locked-joint value is non-finite or outside the joint's limits."""
+
+
+class UnknownArm(RobotModelError):
+    """No arm of that name is in the catalogue of installed robot descriptions."""
+
+
+class InvalidMount(RobotModelError, ValueError):
+    """A satellite-bus or mounting parameter is non-finite, non-positive or clashes."""
+
+
+class RobotDescriptionNotInstalled(RobotModelError):
+    """The robot-description package an arm comes from (example-robot-data) is missing."""
+
+
 class InvalidJointRange(SpaceTeleopError, ValueError):
     """A joint range is reversed, empty, non-finite or outside the URDF limits."""
 
