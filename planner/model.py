@@ -739,6 +739,8 @@ def from_urdf(
     _check_structure(root, urdf_path)
     notices: list[str] = []
 
+    if home_state is not None and srdf is None:
+        raise UnknownGroupState(f"home_state '{home_state}' needs an SRDF (srdf=...)")
     srdf_info = read_srdf(srdf) if srdf is not None else None
     state = _pick_state(srdf_info, home_state) if srdf_info is not None else None
     if srdf_info is not None and state is None:
@@ -928,6 +930,8 @@ def _lock_joints(
     notices: list[str],
 ) -> _Locked:
     """Fix the locked joints (and mimic joints pinocchio will not follow) in the XML."""
+    if isinstance(lock, str):  # one joint name, not its characters
+        lock = (lock,)
     requested = dict(lock) if isinstance(lock, Mapping) else dict.fromkeys(lock)
     values: dict[str, float] = {}
     for name, value in requested.items():

@@ -307,6 +307,7 @@ def test_locked_joint_becomes_part_of_its_parent_body(tmp_path):
     path = _write(tmp_path, _mimic_urdf())
     free = from_urdf(path, "c")
     locked = from_urdf(path, "c", lock={"j2": 0.3})
+    assert from_urdf(path, "c", lock="j2").joint_names == ["j1"]  # a name, not letters
     assert locked.joint_names == ["j1"] and locked.locked_joints == (("j2", 0.3),)
     assert [m.followed for m in locked.mimic_joints] == [False]  # j3 locked with j2
     assert locked.total_mass == pytest.approx(free.total_mass)
@@ -346,6 +347,8 @@ def test_srdf_group_state_is_the_home_and_its_end_effector_the_ee_frame(tmp_path
     np.testing.assert_allclose(other.q_home_theta, [-0.5, -0.1])
     with pytest.raises(errors.UnknownGroupState, match=r"'nope'.*\['other', 'ready'\]"):
         from_urdf(path, srdf=srdf, home_state="nope")
+    with pytest.raises(errors.UnknownGroupState, match="needs an SRDF"):
+        from_urdf(path, "c", home_state="ready")
 
 
 def test_srdf_value_outside_the_limits_is_clamped_with_a_notice(tmp_path):

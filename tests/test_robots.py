@@ -16,11 +16,11 @@ from pathlib import Path
 import numpy as np
 import pinocchio as pin
 import pytest
+import test_model
 import yourdfpy
 from conftest import SmoothMotion, random_theta
 
 from space_teleop.planner import Planner, Simulator, errors
-from space_teleop.planner import model as model_module
 from space_teleop.planner.kinematics import centroidal_momentum, momentum_scale
 from space_teleop.planner.model import from_urdf, installed_share_dirs
 from space_teleop.planner.robots import (
@@ -34,6 +34,7 @@ from space_teleop.planner.robots import (
 )
 
 DT = 1e-3
+no_package_env = test_model.no_package_env  # fixture: no ROS variables, no share folders
 PANDA_MASS = 17.451901  # [kg] sum of the stock panda.urdf's link masses
 UR5_MASS = 20.9939
 
@@ -77,15 +78,6 @@ def mounted_ur5():
     return mount_arm("ur5")
 
 
-@pytest.fixture
-def only_explicit_dirs(monkeypatch):
-    """No ROS variables, no installed share folder: only what the test passes or sets."""
-    monkeypatch.delenv("ROS_PACKAGE_PATH", raising=False)
-    monkeypatch.delenv("AMENT_PREFIX_PATH", raising=False)
-    monkeypatch.setattr(model_module, "installed_share_dirs", lambda: ())
-    return monkeypatch
-
-
 def _sha(path: Path) -> str:
     return hashlib.sha256(path.read_bytes()).hexdigest()
 
@@ -115,7 +107,7 @@ def test_unknown_arm_lists_the_available_ones():
         mount_arm("iiwa")
 
 
-def test_missing_package_is_a_clear_error(only_explicit_dirs):
+def test_missing_package_is_a_clear_error(no_package_env):
     with pytest.raises(errors.RobotDescriptionNotInstalled, match=r"space-teleop\[robots\]"):
         mount_arm("panda")
 
@@ -141,7 +133,7 @@ def test_stock_panda_loads_unchanged(panda_urdf):
     assert elapsed < 2.0, elapsed  # ~20 ms measured
 
 
-def test_stock_panda_with_package_dirs(panda_urdf, share_dir, tmp_path, only_explicit_dirs):
+def test_stock_panda_with_package_dirs(panda_urdf, share_dir, tmp_path, no_package_env):
     copy = _copy_stock(panda_urdf, tmp_path)
     robot = from_urdf(copy, "panda_hand_tcp", package_dirs=[share_dir])
     for obj in robot.collision_model.geometryObjects:
@@ -157,20 +149,18 @@ def test_stock_panda_through_the_installed_share_folder(panda_urdf, tmp_path, mo
 
 
 @pytest.mark.parametrize("how", ["ROS_PACKAGE_PATH", "ROS_PACKAGE_PATH=package", "AMENT"])
-def test_stock_panda_through_ros_variables(
-    panda_urdf, share_dir, tmp_path, only_explicit_dirs, how
-):
+def test_stock_panda_through_ros_variables(panda_urdf, share_dir, tmp_path, no_package_env, how):
     if how == "AMENT":
-        only_explicit_dirs.setenv("AMENT_PREFIX_PATH", str(share_dir.parent))
+        no_package_env.setenv("AMENT_PREFIX_PATH", str(share_dir.parent))
     elif how.endswith("package"):
-        only_explicit_dirs.setenv("ROS_PACKAGE_PATH", str(share_dir / "example-robot-data"))
+        no_package_env.setenv("ROS_PACKAGE_PATH", str(share_dir / "example-robot-data"))
     else:
-        only_explicit_dirs.setenv("ROS_PACKAGE_PATH", f"/nonexistent:{share_dir}")
+        no_package_env.setenv("ROS_PACKAGE_PATH", f"/nonexistent:{share_dir}")
     assert from_urdf(_copy_stock(panda_urdf, tmp_path), "panda_hand_tcp").n == 8
 
 
 def test_package_dir_without_the_description_is_mesh_not_found(
-    panda_urdf, tmp_path, only_explicit_dirs
+    panda_urdf, tmp_path, no_package_env
 ):
     empty = tmp_path / "workspace" / "src"
     empty.mkdir(parents=True)
