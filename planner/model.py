@@ -704,7 +704,7 @@ def from_urdf(
     home_state: str | None = None,
     home: Mapping[str, float] | None = None,
     lock: Mapping[str, float | None] | Iterable[str] = (),
-    mimic: str = "auto",
+    mimic: str = "fix",
     search_packages: bool = True,
 ) -> RobotModel:
     """Load a URDF as a free-floating robot whose end effector is frame ``ee_frame``.
@@ -722,8 +722,10 @@ def from_urdf(
     - ``lock``: joints fixed (made part of their parent body) at the given value, or at
       their home value for a bare name (e.g. a gripper's fingers). Mimic joints of a
       locked joint are locked with it.
-    - ``mimic``: ``"auto"`` follows mimic joints if pinocchio can, else fixes them at
-      the value their primary's home gives, with a notice; ``"fix"`` always fixes them.
+    - ``mimic``: ``"fix"`` (the default) fixes mimic joints at the value their primary's
+      home gives, with a notice; ``"auto"`` follows them if pinocchio can (pinocchio's
+      own algorithms and ``Simulator(compiled=False)`` then model them; the planner
+      refuses such a model: its compiled kinematics have no mimic joints).
 
     Raises a :class:`~.errors.RobotModelError` subclass naming the problem for a missing
     file, malformed XML, a kinematic loop, a bad inertia, a mesh that cannot be found
@@ -793,8 +795,8 @@ def from_urdf(
     if followed:
         notices.append(
             f"mimic joints {followed} follow their primary joints (pinocchio JointModelMimic); "
-            "the compiled planner and simulator (planner/compiled.py) do not model mimic "
-            "joints yet: run them with compiled=False, or load with mimic='fix'"
+            "the planner and the compiled simulator do not model mimic joints: load with "
+            "mimic='fix' to use them"
         )
     if ee_frame is None:
         if srdf_info is None or not srdf_info.end_effectors:

@@ -24,6 +24,7 @@ import pinocchio as pin
 from numba.experimental import structref
 
 from .constraints.clearance import ClearancePairs
+from .errors import UnsupportedJoint
 from .kernels import INTERPRETED, kernel
 from .kernels.frames import CONTINUOUS, PRISMATIC, REVOLUTE, ROOT
 from .kernels.gjk import SHAPE_BOX, SHAPE_CAPSULE, SHAPE_CYLINDER, SHAPE_OTHER, SHAPE_SPHERE
@@ -150,6 +151,12 @@ def _c(x: object, dtype: type = np.float64) -> np.ndarray:
 
 def joint_table(robot: RobotModel) -> dict[str, np.ndarray]:
     """The joint-tree fields of :class:`RobotTables` from the pinocchio model."""
+    followed = [m.name for m in getattr(robot, "mimic_joints", ()) if m.followed]
+    if followed:
+        raise UnsupportedJoint(
+            f"mimic joints {followed} follow their primary joints: the planner's kinematics "
+            "have no mimic joints; load the robot with mimic='fix' (the default)"
+        )
     model = robot.model
     data = model.createData()
     nj = model.njoints

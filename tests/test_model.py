@@ -278,11 +278,11 @@ def test_mimic_joint_is_followed(tmp_path):
 
     assert pinocchio_follows_mimic()  # pin >= 3.4: the branch below is the one that runs
     path = _write(tmp_path, _mimic_urdf())
-    robot = from_urdf(path, "c")
+    robot = from_urdf(path, "c", mimic="auto")
     assert robot.joint_names == ["j1", "j2"] and robot.nv == 8
     (mimic,) = robot.mimic_joints
     assert (mimic.name, mimic.primary, mimic.multiplier, mimic.offset) == ("j3", "j2", 2.0, 0.1)
-    assert mimic.followed and any("compiled" in n for n in robot.notices)
+    assert mimic.followed and any("mimic='fix'" in n for n in robot.notices)
     _assert_poses_match_yourdfpy(robot, path, np.array([0.3, -0.4]))
 
 
@@ -293,7 +293,7 @@ def test_mimic_joint_fixed_on_request_with_a_notice(tmp_path):
     assert robot.joint_names == ["j1", "j2"]
     assert any("mimic joint 'j3'" in n and "fixed at 1.1" in n for n in robot.notices)
     # c hangs at j3 = 1.1 relative to b whatever j2 does
-    follow = from_urdf(_write(tmp_path, _mimic_urdf()), "c")
+    follow = from_urdf(_write(tmp_path, _mimic_urdf()), "c", mimic="auto")
     for robot_ in (robot, follow):
         pin.framesForwardKinematics(robot_.model, robot_.data, robot_.configuration([0.0, 0.5]))
     np.testing.assert_allclose(
@@ -305,7 +305,7 @@ def test_mimic_joint_fixed_on_request_with_a_notice(tmp_path):
 
 def test_locked_joint_becomes_part_of_its_parent_body(tmp_path):
     path = _write(tmp_path, _mimic_urdf())
-    free = from_urdf(path, "c")
+    free = from_urdf(path, "c", mimic="auto")
     locked = from_urdf(path, "c", lock={"j2": 0.3})
     assert from_urdf(path, "c", lock="j2").joint_names == ["j1"]  # a name, not letters
     assert locked.joint_names == ["j1"] and locked.locked_joints == (("j2", 0.3),)

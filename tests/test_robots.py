@@ -21,6 +21,7 @@ import yourdfpy
 from conftest import SmoothMotion, random_theta
 
 from space_teleop.planner import Planner, Simulator, errors
+from space_teleop.planner.errors import UnsupportedJoint
 from space_teleop.planner.kinematics import centroidal_momentum, momentum_scale
 from space_teleop.planner.model import from_urdf, installed_share_dirs
 from space_teleop.planner.robots import (
@@ -121,9 +122,11 @@ def test_stock_panda_loads_unchanged(panda_urdf):
     robot = from_urdf(panda_urdf, "panda_hand_tcp")
     elapsed = time.perf_counter() - start
     assert _sha(panda_urdf) == before
-    # 7 arm joints + finger 1; finger 2 mimics finger 1 (followed, no coordinate)
+    # 7 arm joints + finger 1; finger 2 mimics finger 1: fixed by default, with a notice
     assert robot.n == 8 and robot.nv == 14 and robot.nq == 15
-    assert [m.name for m in robot.mimic_joints if m.followed] == ["panda_finger_joint2"]
+    assert [m.name for m in robot.mimic_joints if not m.followed] == ["panda_finger_joint2"]
+    followed = from_urdf(panda_urdf, "panda_hand_tcp", mimic="auto")
+    assert [m.name for m in followed.mimic_joints if m.followed] == ["panda_finger_joint2"]
     assert robot.total_mass == pytest.approx(PANDA_MASS, abs=1e-9)
     assert robot.model.existFrame("panda_link8")  # massless, merged into link7's body
     meshes = [
@@ -217,7 +220,7 @@ def _worst_pose_error(robot, rng) -> float:
 @pytest.mark.parametrize("which", ["stock panda", "mounted panda", "mounted ur5"])
 def test_yourdfpy_and_pinocchio_agree(which, panda_urdf, mounted_panda, mounted_ur5):
     robot = {
-        "stock panda": lambda: from_urdf(panda_urdf, "panda_hand_tcp"),
+        "stock panda": lambda: from_urdf(panda_urdf, "panda_hand_tcp", mimic="auto"),
         "mounted panda": lambda: mounted_panda,
         "mounted ur5": lambda: mounted_ur5,
     }[which]()
@@ -250,26 +253,24 @@ def test_mounted_arm_conserves_momentum(arm, mounted_panda, mounted_ur5):
 
 
 def test_stock_panda_conserves_momentum(panda_urdf):
-    """Mimic finger followed: the numpy simulator; mimic fixed: the compiled one."""
-    followed = from_urdf(panda_urdf, "panda_hand_tcp")
+    """Mimic finger followed: pinocchio's simulator path; mimic fixed: the compiled one."""
+    followed = from_urdf(panda_urdf, "panda_hand_tcp", mimic="auto")
     assert _momentum_residual(followed, Simulator(followed, compiled=False)) < 1e-9
-    fixed = from_urdf(panda_urdf, "panda_hand_tcp", mimic="fix")
+    fixed = from_urdf(panda_urdf, "panda_hand_tcp")
     assert _momentum_residual(fixed, Simulator(fixed)) < 1e-9
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="planner/compiled.py joint_table treats JointModelMimic as a plain joint "
-    "(no multiplier/offset, no velocity column): base twist off by ~1e-3",
-)
-def test_compiled_simulator_follows_mimic_joints(panda_urdf):
-    robot = from_urdf(panda_urdf, "panda_hand_tcp")
-    q, dtheta = robot.q_home(), np.full(robot.n, 0.3)
-    np.testing.assert_allclose(
-        Simulator(robot).base_twist(q, dtheta),
-        Simulator(robot, compiled=False).base_twist(q, dtheta),
-        atol=1e-12,
-    )
+def test_followed_mimic_joints_are_refused_by_the_planner(panda_urdf):
+    """The planner's kinematics have no mimic joints: a model that follows one is refused
+    by name (rather than simulated wrong), and the default load fixes them."""
+    followed = from_urdf(panda_urdf, "panda_hand_tcp", mimic="auto")
+    with pytest.raises(UnsupportedJoint, match="mimic joints .*panda_finger_joint2"):
+        Planner(followed)
+    with pytest.raises(UnsupportedJoint, match="mimic='fix'"):
+        Simulator(followed)
+    fixed = from_urdf(panda_urdf, "panda_hand_tcp")
+    assert any("mimic" in notice for notice in fixed.notices)
+    Planner(fixed)
 
 
 # --- mounting ---------------------------------------------------------------------------
@@ -404,16 +405,22 @@ def test_mounted_spec_rebuilds_the_same_robot(mounted_panda):
 
 
 def test_planner_runs_on_the_mounted_panda(mounted_panda):
-    """Both planner paths give the same step on the mounted Panda (meshes, boxes)."""
+    """The step's measured kinematics equal pinocchio's on the mounted Panda (meshes,
+    boxes), and a 7 cm reach converges with the attitude held."""
     robot = mounted_panda
     q = robot.q_home()
-    fast, reference = Planner(robot), Planner(robot, compiled=False)
-    targets = fast.default_targets(q)
+    planner = Planner(robot)
+    targets = planner.default_targets(q)
+    planner.measure(q, targets)
+    data = robot.model.createData()
+    A_ref = pin.computeCentroidalMap(robot.model, data, q)
+    np.testing.assert_allclose(planner.arrays["A_G"], A_ref, atol=1e-12 * np.abs(A_ref).max())
     targets.p_world_ee = targets.p_world_ee + np.array([0.0, 0.05, 0.05])
     sim = Simulator(robot)
-    for _ in range(20):
-        a = fast.step(q, targets, DT)
-        b = reference.step(q, targets, DT)
-        np.testing.assert_allclose(a.dtheta, b.dtheta, atol=1e-9)
-        q = sim.step(q, a.dtheta, DT)
-    assert np.linalg.norm(a.dtheta) > 1e-3
+    for _ in range(3000):
+        result = planner.step(q, targets, DT)
+        # the Panda reacts weakly on a 400 kg bus: σ_min(J_b) < ε, the primary is damped
+        # and tracks with a tiny lag instead of exactly: the attitude error stays < 1e-6 rad
+        assert np.linalg.norm(result.attitude_error) < 1e-6
+        q = sim.step(q, result.dtheta, DT)
+    assert np.linalg.norm(result.ee_position_error) < 1e-3
