@@ -25,6 +25,7 @@ SUBCOMMANDS: dict[str, tuple[str, str]] = {
         "run a scenario headless: trace, summary, plots",
     ),
     "compare": ("space_teleop.app.headless.compare", "every solver on every built-in scenario"),
+    "sweep": ("space_teleop.app.headless.sweep", "seeded random reaches per solver, in parallel"),
     "export-demo": (
         "space_teleop.app.headless.export_demo",
         "write a self-contained static web demo",

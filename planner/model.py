@@ -256,18 +256,6 @@ def _frozen(values: list[float]) -> np.ndarray:
     return arr
 
 
-def cache_dir() -> Path:
-    """Where generated files (mounted robots, proxy fits) are cached.
-
-    ``$SPACE_TELEOP_CACHE``, else ``$XDG_CACHE_HOME/space-teleop``, else
-    ``~/.cache/space-teleop``.
-    """
-    if os.environ.get("SPACE_TELEOP_CACHE"):
-        return Path(os.environ["SPACE_TELEOP_CACHE"]).expanduser()
-    base = os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache"
-    return Path(base).expanduser() / "space-teleop"
-
-
 # --------------------------------------------------------------------------------------
 # package:// and mesh paths
 # --------------------------------------------------------------------------------------

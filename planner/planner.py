@@ -18,7 +18,7 @@ import pinocchio as pin
 
 from .constraints import joint_position, joint_velocity
 from .constraints.clearance import ClearancePairs
-from .errors import InvalidJointRange
+from .errors import InvalidJointRange, InvalidSetting
 from .kernels import INTERPRETED
 from .kernels.linalg import singular_values
 from .kinematics import compute_kinematics
@@ -111,7 +111,8 @@ class Planner:
         self._joint_names = joint_position.names(robot.joint_names, self.tables_bounded)
         self._labels: dict[tuple[bool, bool, bool], tuple[tuple[str, ...], tuple[str, ...]]] = {}
         self._packed: tuple[PlannerSettings, int] | None = None
-        self._record = settings_record(self.settings)
+        self._a_max_set = np.full(robot.n, np.nan)  # per-joint overrides (NaN: default)
+        self._record = self.settings_record()
 
     def _arrays_bounded(self) -> np.ndarray:
         return np.array([i for i, j in enumerate(self.robot.joints) if j.bounded], dtype=int)
@@ -182,12 +183,31 @@ class Planner:
         )
 
     def settings_record(self) -> np.recarray:
-        """The settings record, re-packed only when the settings changed."""
+        """The settings record, re-packed only when the settings changed (the joints'
+        acceleration limits follow ``acceleration_time`` unless set per joint)."""
         s = self.settings
         if self._packed is None or self._packed[0] is not s or self._packed[1] != s.revision:
             self._record = settings_record(s)
             self._packed = (s, s.revision)
+            default = self.robot.velocity_limit / s.acceleration_time
+            a_max = np.where(np.isnan(self._a_max_set), default, self._a_max_set)
+            self.arrays["a_max"][:] = a_max
         return self._record
+
+    def set_acceleration_limit(self, index: int, a_max: float | None) -> None:
+        """Joint ``index``'s acceleration limit [rad/s² or m/s²] (None: back to
+        ``v_max / acceleration_time``)."""
+        value = math.nan if a_max is None else float(a_max)
+        if a_max is not None and not (math.isfinite(value) and value > 0.0):
+            raise InvalidSetting(f"acceleration limit must be a number > 0, got {a_max!r}")
+        self._a_max_set[index] = value
+        self._packed = None
+
+    @property
+    def acceleration_limits(self) -> np.ndarray:
+        """(n,) the joints' acceleration limits in use [rad/s² or m/s²]."""
+        self.settings_record()
+        return self.arrays["a_max"]
 
     # --- the step -------------------------------------------------------------------
     def step(
@@ -241,6 +261,7 @@ class Planner:
             p_world_ee=out.p_world_ee,
             R_world_ee=out.R_world_ee,
             p_world_joints=self._arrays["p_w"][2:].copy(),
+            dtheta_law=out.dtheta_law,
         )
 
     def measure(self, q: np.ndarray, targets: Targets) -> None:

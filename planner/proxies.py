@@ -33,7 +33,7 @@ import trimesh
 from scipy.optimize import minimize
 from scipy.spatial import ConvexHull, QhullError
 
-from .model import cache_dir
+from .cache import cache_dir
 
 #: Slack added to a fitted radius [m] on top of the exact bound: round-off in the
 #: caller's own distance computation must not put a vertex outside.

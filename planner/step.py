@@ -47,6 +47,7 @@ class StepOutputs(NamedTuple):
     p_world_ee: np.ndarray  # (3,) [m]
     R_world_ee: np.ndarray  # (3, 3)
     finite: bool  # False: the law gave NaN/inf (or a singular A_b) and θ̇ = 0 was sent
+    dtheta_law: np.ndarray  # (n,) what the law asked for, before the hard stage
 
 
 @kernel
@@ -131,12 +132,13 @@ def plan_step(t, w, settings, p_target, R_target_ee, R_target_base, omega_ref, v
     if not finite:
         dtheta = np.zeros(n)
 
-    # hard stage
+    # hard stage: bounds, speed and acceleration limits
+    dtheta_law = dtheta.copy()
     engaged, exact = False, True
-    if s.hard_stage and not hard_stage.admissible(dtheta, theta, w.lower, w.upper, t.v_max, dt):
-        box = hard_stage.speed_box(theta, w.lower, w.upper, t.v_max, dt, s.return_speed_fraction)
+    if s.hard_stage or s.acceleration_limits_enabled:
+        box = hard_stage.speed_box(theta, w.lower, w.upper, t.v_max, w.a_max, w.dtheta_prev, dt, s)
         keep = att_on and is_prioritised(law)
-        result = hard_stage.enforce(dtheta, box, ff.J_b, keep)
+        result = hard_stage.enforce(dtheta, box, ff.J_b, ee.J, keep)
         dtheta, engaged, exact = result.dtheta, result.engaged, result.attitude_exact
     w.dtheta_prev[:] = dtheta
 
@@ -159,4 +161,5 @@ def plan_step(t, w, settings, p_target, R_target_ee, R_target_base, omega_ref, v
         p_ee,
         R_ee,
         finite,
+        dtheta_law,
     )

@@ -173,6 +173,12 @@ class PlannerSettings:
     )
     damping_min: float = setting(0.02, 0, 1, "", "λ floor of the secondary: prices joint speed")
     hard_stage: bool = switch(True, "final stage enforcing bounds and speed limits")
+    acceleration_limits_enabled: bool = switch(
+        True, "the command changes by at most a_max·dt per step (every solver)"
+    )
+    acceleration_time: float = setting(
+        0.25, 0, 10, "s", "a_max = v_max / this: the time to reach the speed limit", lo_open=True
+    )
     return_speed_fraction: float = setting(
         0.5, 0, 1, "", "a joint outside its range returns at this × v_max", lo_open=True
     )
@@ -282,6 +288,7 @@ class StepResult(NamedTuple):
     p_world_ee: np.ndarray = np.zeros(3)  # (3,) end-effector position at the step's state [m]
     R_world_ee: np.ndarray = np.eye(3)  # (3, 3) its orientation
     p_world_joints: np.ndarray = np.zeros((0, 3))  # (n, 3) arm joint origins [m]
+    dtheta_law: np.ndarray = np.zeros(0)  # (n,) the law's command before the hard stage
 
     @property
     def active_constraints(self) -> tuple[str, ...]:

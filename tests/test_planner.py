@@ -30,10 +30,13 @@ def _well_conditioned_states(robot, count: int, seed: int):
 
 
 def _undamped_planner(robot, sigma_min: float) -> Planner:
-    """A planner whose variable damping of J_b is not engaged at this state (ε < σ_min)."""
+    """A planner whose variable damping of J_b is not engaged at this state (ε < σ_min),
+    and whose final stage does not clip (one step from rest would be acceleration-limited:
+    the invariance is the law's, the hard stage's own is tested separately)."""
     planner = Planner(robot)
     planner.settings.damping_epsilon = 0.5 * sigma_min
     planner.settings.hard_stage = False
+    planner.settings.acceleration_limits_enabled = False
     return planner
 
 
@@ -135,11 +138,14 @@ def test_convergence_with_attitude_held(space_robot):
 
 @pytest.mark.parametrize("solver", SOLVER_NAMES)
 def test_zero_violations_on_random_targets(space_robot, solver):
-    """No joint leaves its bounds by > 1e-9 rad, no speed exceeds its limit, every solver.
+    """No joint leaves its bounds by > 1e-9 rad, no speed exceeds its limit, no command
+    changes faster than its acceleration limit, every solver.
 
-    Targets jump every 0.3 s, some far out of reach; at 1 s the range of a moving
-    joint is narrowed past its current angle: from then on that joint may only move
-    back toward its range, never further out.
+    Targets jump every 0.3 s, some far out of reach; at 1 s the range of the fastest
+    joint is narrowed past its current angle. Braking at a_max, that joint may first go
+    on outward by at most its braking distance v²/(2·0.98 a) + v·dt (the hard stage
+    plans with 98 % of a_max); once it turns back it never moves further out again,
+    and it ends inside.
     """
     robot = space_robot
     rng = np.random.default_rng(hash(solver) % 2**32)
@@ -148,8 +154,10 @@ def test_zero_violations_on_random_targets(space_robot, solver):
     sim = Simulator(robot)
     q = robot.q_home()
     targets = planner.default_targets(q)
-    v_max = robot.velocity_limit
+    v_max, a_max = robot.velocity_limit, planner.acceleration_limits
     outside_prev = np.zeros(robot.n)
+    allowed = np.zeros(robot.n)  # overshoot allowed beyond a bound that jumped past a joint
+    prev = np.zeros(robot.n)
     for k in range(2500):
         if k % 300 == 0:
             scale = 3.0 if rng.uniform() < 0.3 else 0.3  # sometimes far out of reach
@@ -159,13 +167,18 @@ def test_zero_violations_on_random_targets(space_robot, solver):
             j = int(np.argmax(np.abs(planner.dtheta_prev)))
             planner.set_joint_range(j, theta[j] + 0.05, robot.upper[j])  # excludes θ_j
             outside_prev = np.maximum(planner.lower - theta, 0)  # measured on the new range
+            v = abs(planner.dtheta_prev[j])
+            allowed[j] = outside_prev[j] + v * v / (2 * 0.98 * a_max[j]) + v * DT
         result = planner.step(q, targets, DT)
         assert np.all(np.abs(result.dtheta) <= v_max + 1e-12)
+        assert np.all(np.abs(result.dtheta - prev) <= a_max * DT + 1e-9)
+        prev = result.dtheta
         q = sim.step(q, result.dtheta, DT)
         theta = robot.theta(q)
         outside = np.maximum(planner.lower - theta, 0) + np.maximum(theta - planner.upper, 0)
-        grew = outside > np.maximum(outside_prev, 0.0) + 1e-9
+        grew = (outside > np.maximum(outside_prev, 0.0) + 1e-9) & (outside > allowed + 1e-9)
         assert not grew.any(), f"step {k}: joints {np.flatnonzero(grew)} moved out of range"
+        allowed = np.where(outside < outside_prev, 0.0, allowed)  # turned back: no more
         outside_prev = outside
     assert np.all(outside < 1e-9)  # the narrowed joint is back inside
 
@@ -189,31 +202,36 @@ def test_return_inside_at_bounded_speed(space_robot):
     assert np.max(np.abs(np.diff(speeds))) <= bound + 1e-12  # no jump beyond the bound
 
 
-def test_continuity_through_activation(space_robot):
-    """hybrid: θ̇ changes by < 2e-3 rad/s per step while a joint limit activates.
+@pytest.mark.parametrize("accel", [True, False], ids=["accel-limited", "law-only"])
+def test_continuity_through_activation(space_robot, accel):
+    """hybrid: θ̇ changes smoothly per step while a joint limit activates.
 
-    The activation moves by at most (π/2b)·v_max·dt ≈ 4e-3 per step (b = 0.15 rad,
-    v_max = 0.4 rad/s), and θ̇ responds linearly to it, so per-step changes are of
-    that order, far below the 0.4 rad/s a hard switch could cause.
+    The law alone (acceleration limit off): the activation moves by at most
+    (π/2b)·v_max·dt ≈ 4e-3 per step (b = 0.15 rad, v_max = 0.4 rad/s) and θ̇ responds
+    linearly to it, so per-step changes are of that order: < 2e-3 rad/s, far below the
+    0.4 rad/s a hard switch could cause. With the acceleration limit (the default) every
+    joint's change is at most a_max,i·dt (1.6e-3 rad/s shoulder and elbow, 3.2e-3 wrist).
     """
     robot = space_robot
     planner = Planner(robot)
+    planner.settings.acceleration_limits_enabled = accel
+    bound = planner.acceleration_limits * DT + 1e-12 if accel else np.full(robot.n, 2e-3)
     sim = Simulator(robot)
     q = robot.q_home()
     theta = robot.theta(q)
     planner.set_joint_range(3, theta[3] - 0.25, robot.upper[3])  # joint4 lower 0.25 away
     targets = planner.default_targets(q)
     targets.p_world_ee = targets.p_world_ee + np.array([0.25, 0.0, 0.0])  # stretch: joint4 ↓
-    prev, worst, seen = None, 0.0, False
+    prev, worst, seen = None, np.zeros(robot.n), False
     for _ in range(6000):
         result = planner.step(q, targets, DT)
         if prev is not None:
-            worst = max(worst, float(np.max(np.abs(result.dtheta - prev))))
+            worst = np.maximum(worst, np.abs(result.dtheta - prev))
         prev = result.dtheta
         seen |= "joint4 lower" in result.active_constraints
         q = sim.step(q, result.dtheta, DT)
     assert seen
-    assert worst < 2e-3
+    assert np.all(worst < bound), worst
 
 
 def test_bad_settings_are_refused(space_robot):

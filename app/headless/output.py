@@ -16,7 +16,7 @@ from pathlib import Path
 from ..errors import AppError
 
 # A directory holding one of these is an earlier output and may be replaced.
-MARKERS = ("summary.json", "comparison.json", "demo.json")
+MARKERS = ("summary.json", "comparison.json", "demo.json", "sweep.json")
 
 
 class Progress:

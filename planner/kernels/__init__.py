@@ -11,17 +11,26 @@ code that runs is the code you read.
 Two ways to run the same code:
 
 - compiled (the default): numba compiles each kernel on first use and caches it on
-  disk; the first run after installing takes about half a minute, later runs load the
-  cache in a fraction of a second;
+  disk (:func:`planner.cache.kernel_cache_dir`, keyed on the planner's source); the
+  first run after installing takes about half a minute, later runs load the cache in
+  a fraction of a second;
 - interpreted (``NUMBA_DISABLE_JIT=1`` in the environment before the first import):
   every kernel is plain Python on numpy, the linear algebra goes to LAPACK, and
   kinematics and distances come from pinocchio and coal. Slower per step but with no
   compile; used while the compiled code is being built, and by tests as a check.
 """
 
+import os
+
+import numba
 from numba import config, njit
 
+from ..cache import kernel_cache_dir
+
 INTERPRETED: bool = bool(config.DISABLE_JIT)
+
+if not os.environ.get("NUMBA_CACHE_DIR"):  # a user's or a test's choice wins
+    config.CACHE_DIR = str(kernel_cache_dir(numba.__version__))
 """True when numba's JIT is disabled for this process (every kernel runs as Python)."""
 
 kernel = njit(cache=True, error_model="numpy", nogil=True)

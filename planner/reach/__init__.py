@@ -1,0 +1,1 @@
+"""Reaching targets with the attitude held: target sampling, reach episodes, planning."""
