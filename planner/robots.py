@@ -41,6 +41,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .cache import cache_dir
 from .errors import InvalidMount, RobotDescriptionNotInstalled, UnknownArm
 from .model import (
     LoadSpec,
@@ -52,7 +53,6 @@ from .model import (
     _pick_state,
     _plain,
     _root_link,
-    cache_dir,
     from_urdf,
     package_search_dirs,
     read_srdf,
