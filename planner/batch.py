@@ -21,14 +21,15 @@ from .step import measure, plan_step
 
 @kernel
 def run_steps(
-    t, w, settings, q0, k0, k1, p_target, R_target_base, omega_ref, v_ref, R_target_ee,
-    obstacle_center, obstacle_radius, threshold, dt, override,
+    t, w, settings, q0, k0, k1, p_target, R_target_base, omega_ref, v_ref, theta_ref,
+    dtheta_ref, R_target_ee, obstacle_center, obstacle_radius, threshold, dt, override,
     out_q, out_dtheta, out_att, out_ee, out_act, out_flags, out_momentum,
 ):  # fmt: skip
     """Steps ``k0 .. k1 − 1`` from ``q0``; row ``k − k0`` of the ``out_*`` arrays gets the
     state before step ``k`` and what the step commanded (targets: row ``k − k0`` of
-    the tables). Returns ``(k, q)``: the first step not run (``k1``, or a step that
-    needs coal) and the state there. ``out_flags[r]``: hard stage engaged, attitude
+    the tables; ``theta_ref``/``dtheta_ref`` (k, n) or (k, 0) for no posture). Returns
+    ``(k, q)``: the first step not run (``k1``, or a step that needs coal) and the
+    state there. ``out_flags[r]``: hard stage engaged, attitude
     exact, out of reach.
     """
     s = settings[0]
@@ -43,7 +44,7 @@ def run_steps(
             return k, q
         out = plan_step(
             t, w, settings, p_target[r], R_target_ee, R_target_base[r], omega_ref[r], v_ref[r],
-            override, dt,
+            theta_ref[r], dtheta_ref[r], override, dt,
         )  # fmt: skip
         out_q[r] = q
         out_dtheta[r] = out.dtheta
@@ -97,19 +98,27 @@ def run_chunk(
     obstacle_radius: float,
     dt: float,
     out: Buffers,
+    theta_ref: np.ndarray | None = None,
+    dtheta_ref: np.ndarray | None = None,
 ) -> tuple[int, np.ndarray]:
     """Steps ``k0 .. k1 − 1`` compiled (targets: rows ``0 .. k1 − k0 − 1`` of the tables).
 
     Returns ``(k, q)``: the first step not run and the state there (``k < k1`` when a
-    step needs coal: run it with :meth:`Planner.step`, then call again).
+    step needs coal: run it with :meth:`Planner.step`, then call again). ``theta_ref``,
+    ``dtheta_ref``: a posture reference per step (None: none).
     """
     s = planner.settings
     threshold = s.clearance_min + s.clearance_buffer + BROAD_PHASE_SLACK
     override = np.full(len(planner.report_labels()[0]), np.nan)
     c = np.ascontiguousarray
+    rows = p_target.shape[0]
+    no_ref = np.zeros((rows, 0))
+    theta_ref = no_ref if theta_ref is None else c(theta_ref, dtype=float)
+    dtheta_ref = no_ref if dtheta_ref is None else c(dtheta_ref, dtype=float)
     return run_steps(
         planner.tables, planner.work, planner.settings_record(), c(q, dtype=float), k0, k1,
-        c(p_target), c(R_target_base), c(omega_ref), c(v_ref), c(R_target_ee),
+        c(p_target), c(R_target_base), c(omega_ref), c(v_ref), theta_ref, dtheta_ref,
+        c(R_target_ee),
         c(obstacle_center, dtype=float), float(obstacle_radius), threshold, float(dt), override,
         *out,
     )  # fmt: skip

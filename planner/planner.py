@@ -242,6 +242,8 @@ class Planner:
             _c(targets.R_world_base),
             _c(targets.omega_ref_world),
             _c(targets.v_ref_world_ee),
+            _c(targets.theta_ref),
+            _c(targets.dtheta_ref),
             override,
             float(dt),
         )

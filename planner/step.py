@@ -21,13 +21,20 @@ import numpy as np
 
 from . import hard_stage, kinematics
 from .constraints import clearance, joint_position, joint_velocity
-from .constraints.rows import Activations, activate, position_rows, speed_rows, stack
+from .constraints.rows import (
+    Activations,
+    ConstraintRows,
+    activate,
+    position_rows,
+    speed_rows,
+    stack,
+)
 from .kernels import kernel
 from .kernels.distance import clearance_distances
 from .kernels.dynamics import centroidal_map_into
 from .kernels.linalg import matmul, matvec
 from .solvers import Problem, holds_attitude, is_prioritised, solve
-from .tasks import attitude, end_effector
+from .tasks import attitude, end_effector, posture
 
 
 class StepOutputs(NamedTuple):
@@ -65,10 +72,14 @@ def measure(t, w, q, obstacle_center, obstacle_radius, threshold, clearance_on) 
 
 
 @kernel
-def plan_step(t, w, settings, p_target, R_target_ee, R_target_base, omega_ref, v_ref, override, dt):
+def plan_step(
+    t, w, settings, p_target, R_target_ee, R_target_base, omega_ref, v_ref, theta_ref,
+    dtheta_ref, override, dt,
+):  # fmt: skip
     """The command for the next ``dt`` [s] from the state measured into ``w``.
 
     ``settings``: the one-element record (:func:`planner.tables.settings_record`);
+    ``theta_ref``, ``dtheta_ref``: a joint posture to follow (empty: none);
     ``override`` (report length, NaN: none) forces constraint activations.
     """
     s = settings[0]
@@ -108,11 +119,25 @@ def plan_step(t, w, settings, p_target, R_target_ee, R_target_base, omega_ref, v
         s.clearance_enabled,
         o_clear,
     )
-    rows = position_rows(t, w.S, ff.K, joints, pairs, w.witness, s)
+    post = posture.command(theta, theta_ref, dtheta_ref, s)
+    base_rows = ConstraintRows(post.J, post.rate, np.ones(post.J.shape[0]))  # weights inside
+    forced = np.concatenate((~np.isnan(o_joint), ~np.isnan(o_clear)))
+    if not s.joint_limits_enabled:
+        forced = ~np.isnan(o_clear)
 
-    # solve, then the speed rows measured on the solution
-    problem = Problem(ff, att, ee, rows, att_on)
-    dtheta = solve(law, problem, s)
+    # solve: without the position rows first when they are dampers (they act on what
+    # this step's motion would do), then with the rows that act, and the speed rows
+    # measured on the solution
+    first = base_rows
+    if not s.damper_rows:
+        no_motion = np.zeros(n)
+        first = stack(position_rows(t, w.S, ff.K, joints, pairs, w.witness, s, no_motion, forced),
+                      base_rows)  # fmt: skip
+    dtheta = solve(law, Problem(ff, att, ee, first, att_on), s)
+    rows = first
+    if s.damper_rows:
+        rows = stack(position_rows(t, w.S, ff.K, joints, pairs, w.witness, s, dtheta, forced),
+                     base_rows)  # fmt: skip
     speeds = activate(
         joint_velocity.compute_margin(dtheta, t.v_max),
         s.velocity_limit_buffer * t.v_max,
@@ -120,11 +145,11 @@ def plan_step(t, w, settings, p_target, R_target_ee, R_target_base, omega_ref, v
         o_speed if s.velocity_limits_enabled else np.full(n, np.nan),
     )
     if s.velocity_limits_enabled:
-        extra = speed_rows(dtheta, t.v_max, speeds, s)
-        if extra.J.shape[0] > 0:
-            dtheta = solve(law, Problem(ff, att, ee, stack(rows, extra), att_on), s)
+        rows = stack(rows, speed_rows(dtheta, t.v_max, speeds, s))
     else:
         speeds = Activations(speeds.margin[:0], speeds.h[:0])
+    if rows.J.shape[0] > first.J.shape[0]:
+        dtheta = solve(law, Problem(ff, att, ee, rows, att_on), s)
     finite = ff.ok
     for i in range(n):
         if not math.isfinite(dtheta[i]):

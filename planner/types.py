@@ -20,6 +20,7 @@ from .errors import InvalidSetting, InvalidTarget
 
 ROTATION_TOL = 1e-6  # |RᵗR − I| accepted for a rotation target
 MAX_TARGET_DISTANCE = 100.0  # [m] from the world origin: farther is a typo, not a target
+MAX_JOINTS = 64  # a posture reference longer than this is refused unread
 
 
 @dataclass
@@ -33,6 +34,9 @@ class Targets:
     v_ref_world_ee: np.ndarray = field(default_factory=lambda: np.zeros(3))  # [m/s] feed-forward
     obstacle_center: np.ndarray = field(default_factory=lambda: np.array([3.0, 1.5, 0.5]))  # [m]
     obstacle_radius: float = 0.25  # [m]
+    # A joint posture to follow (a planned path's sample): empty, or (n,) each [ours]
+    theta_ref: np.ndarray = field(default_factory=lambda: np.zeros(0))  # [rad]
+    dtheta_ref: np.ndarray = field(default_factory=lambda: np.zeros(0))  # [rad/s]
 
     def copy(self) -> Targets:
         return Targets(
@@ -43,6 +47,8 @@ class Targets:
             v_ref_world_ee=self.v_ref_world_ee.copy(),
             obstacle_center=self.obstacle_center.copy(),
             obstacle_radius=float(self.obstacle_radius),
+            theta_ref=self.theta_ref.copy(),
+            dtheta_ref=self.dtheta_ref.copy(),
         )
 
 
@@ -73,6 +79,14 @@ def check_target_field(name: str, value: object) -> float | np.ndarray:
         if not (math.isfinite(radius) and 0.0 <= radius <= 10.0):
             raise InvalidTarget(f"obstacle radius must be in [0, 10] m, got {_snippet(value)}")
         return radius
+    if name in ("theta_ref", "dtheta_ref"):
+        try:
+            ref = np.array(value, dtype=float, order="C")
+        except (TypeError, ValueError):
+            raise InvalidTarget(f"target '{name}' needs numbers, got {_snippet(value)}") from None
+        if ref.ndim != 1 or ref.size > MAX_JOINTS or not np.all(np.isfinite(ref)):
+            raise InvalidTarget(f"target '{name}' must be empty or one finite value per joint")
+        return ref
     if name not in TARGET_SHAPES:
         raise InvalidTarget(f"unknown target field '{_snippet(name)}'")
     try:
@@ -147,7 +161,9 @@ class PlannerSettings:
     ee_max_angular_speed: float = setting(0.2, 0, 10, "rad/s", "cap on the orientation rate")
     ee_enabled: bool = switch(True, "end-effector task on")
     constraint_weight: float = setting(10.0, 0, 10_000, "", "w_c relative to the ee rows")
-    constraint_gain: float = setting(2.0, 0, 100, "1/s", "k_c: push back toward the buffer edge")
+    constraint_gain: float = setting(
+        10.0, 0, 100, "1/s", "k_c: a damper row lets a margin c close at k_c·c at most"
+    )
     joint_limit_buffer: float = setting(
         0.15, 0, 1, "rad", "joint-limit buffer width (m for prismatic joints)", lo_open=True
     )
@@ -157,6 +173,11 @@ class PlannerSettings:
     clearance_min: float = setting(0.05, 0, 1, "m", "distance at which a clearance row is full")
     clearance_buffer: float = setting(0.20, 0, 1, "m", "clearance buffer width", lo_open=True)
     joint_limits_enabled: bool = switch(True, "joint-position rows on")
+    damper_rows: bool = switch(
+        True,
+        "joint-limit and clearance rows act only on motions closing a margin faster than "
+        "k_c·c (off: they push back to the buffer edge)",
+    )
     velocity_limits_enabled: bool = switch(True, "joint-speed rows on")
     clearance_enabled: bool = switch(True, "clearance rows on")
     damping_epsilon: float = setting(
@@ -167,11 +188,20 @@ class PlannerSettings:
         0.05, 0, 10, "m", "σ_min(J_g) below which the ee rows are damped", lo_open=True
     )
     damping_max_ee: float = setting(0.05, 0, 1, "", "λ_max of the ee rows")
-    reaction_penalty: float = setting(0.3, 0, 100, "", "μ: hybrid penalises μ‖(I − P) θ̇‖²")
-    as_epsilon: float = setting(
-        0.1, 0, 10, "m", "σ_k(J_g P) below which μ fades (algorithmic singularity)", lo_open=True
+    reaction_penalty: float = setting(
+        100.0, 0, 10_000, "", "μ: hybrid penalises μ‖(I − P) θ̇‖² (motions the RNS would lose)"
     )
-    damping_min: float = setting(0.02, 0, 1, "", "λ floor of the secondary: prices joint speed")
+    as_epsilon: float = setting(
+        0.05, 0, 10, "m", "σ_k(J_g P) below which hybrid's secondary is damped", lo_open=True
+    )
+    as_damping_max: float = setting(
+        0.05, 0, 1, "", "λ_max of that damping (near an algorithmic singularity)"
+    )
+    damping_min: float = setting(0.002, 0, 1, "", "λ floor of the secondary least squares")
+    posture_weight: float = setting(
+        0.5, 0, 1000, "", "w_p of a joint posture reference (a planned path) in the secondary"
+    )
+    posture_gain: float = setting(2.0, 0, 100, "1/s", "k_p: posture error feedback")
     hard_stage: bool = switch(True, "final stage enforcing bounds and speed limits")
     acceleration_limits_enabled: bool = switch(
         True, "the command changes by at most a_max·dt per step (every solver)"

@@ -349,9 +349,10 @@ def _closed_loop(robot, solver: str, case: str):
     sim = Simulator(robot)
     samples = []
     for k in range(800):
+        prev = planner.dtheta_prev.copy()  # the acceleration limit's reference
         result = planner.step(q, targets, 1e-3)
         if k % INTERPRETED_EVERY == 0:
-            samples.append((q.copy(), result))
+            samples.append((q.copy(), prev, result))
         q = sim.step(q, result.dtheta, 1e-3)
     return planner, targets, samples
 
@@ -371,7 +372,8 @@ for robot_key, settings, lower, upper, targets, states in jobs:
     planner.lower[:] = lower
     planner.upper[:] = upper
     rows = []
-    for q in states:
+    for q, prev in states:
+        planner.dtheta_prev[:] = prev
         r = planner.step(q, targets, 1e-3)
         rows.append((r.dtheta, r.omega_base_world, r.attitude_error, r.ee_position_error,
                      r.constraints.names, r.constraints.activation, r.constraints.margin,
@@ -402,7 +404,7 @@ def interpreted_runs(request):
                 runs[(key, solver, case)] = (robot, planner, samples)
                 jobs.append(
                     (key, planner.settings, planner.lower.copy(), planner.upper.copy(),
-                     targets, [q for q, _ in samples])
+                     targets, [(q, prev) for q, prev, _ in samples])
                 )  # fmt: skip
     env = dict(os.environ, NUMBA_DISABLE_JIT="1")
     tests_dir = str(Path(__file__).parent)
@@ -437,7 +439,7 @@ def test_compiled_step_equals_interpreted(interpreted_runs, robot_key, solver, c
     """
     robot, planner, samples, rows = interpreted_runs[(robot_key, solver, case)]
     engaged = active = 0
-    for (q, a), b in zip(samples, rows, strict=True):
+    for (q, _, a), b in zip(samples, rows, strict=True):
         dtheta, omega, att_err, ee_err, names, activation, margin, hard, out_of_reach, res = b
         clearance_active = any(
             h > 0 and "clearance" in n for n, h in zip(names, activation, strict=True)
@@ -474,14 +476,16 @@ def _conditioning(robot, q: np.ndarray, solver: str) -> float:
 
 
 def test_settings_changes_reach_the_compiled_path(space_robot):
-    """A setting changed in place is used at the next step (packed values re-read)."""
+    """A setting changed in place is used at the next step (packed values re-read).
+
+    Compared on the law's command: from rest the acceleration limit would cap both."""
     planner = Planner(space_robot)
     q = space_robot.q_home()
     targets = planner.default_targets(q)
     targets.p_world_ee = targets.p_world_ee + np.array([0.2, 0.0, 0.0])
-    fast = planner.step(q, targets, 1e-3).dtheta
+    fast = planner.step(q, targets, 1e-3).dtheta_law
     planner.settings.ee_max_speed = 0.01
-    slow = planner.step(q, targets, 1e-3).dtheta
+    slow = planner.step(q, targets, 1e-3).dtheta_law
     assert np.linalg.norm(slow) < 0.5 * np.linalg.norm(fast)
 
 

@@ -206,11 +206,14 @@ def test_return_inside_at_bounded_speed(space_robot):
 def test_continuity_through_activation(space_robot, accel):
     """hybrid: θ̇ changes smoothly per step while a joint limit activates.
 
-    The law alone (acceleration limit off): the activation moves by at most
-    (π/2b)·v_max·dt ≈ 4e-3 per step (b = 0.15 rad, v_max = 0.4 rad/s) and θ̇ responds
-    linearly to it, so per-step changes are of that order: < 2e-3 rad/s, far below the
-    0.4 rad/s a hard switch could cause. With the acceleration limit (the default) every
-    joint's change is at most a_max,i·dt (1.6e-3 rad/s shoulder and elbow, 3.2e-3 wrist).
+    The law alone (``dtheta_law``, acceleration limit off): the activation moves by at
+    most (π/2b)·v_max·dt ≈ 4e-3 per step (b = 0.15 rad, v_max = 0.4 rad/s), the damper
+    gate is a smoothstep of a continuous approach rate, and θ̇ responds linearly to both,
+    so per-step changes are of that order: < 2e-3 rad/s, far below the 0.4 rad/s a hard
+    switch could cause. (Without the acceleration limit the hard stage's clamp at the
+    bound itself is a step; that is what the limit is for.) With the acceleration limit
+    (the default) every joint's command changes by at most a_max,i·dt (1.6e-3 rad/s
+    shoulder and elbow, 3.2e-3 wrist).
     """
     robot = space_robot
     planner = Planner(robot)
@@ -225,9 +228,10 @@ def test_continuity_through_activation(space_robot, accel):
     prev, worst, seen = None, np.zeros(robot.n), False
     for _ in range(6000):
         result = planner.step(q, targets, DT)
+        measured = result.dtheta if accel else result.dtheta_law
         if prev is not None:
-            worst = np.maximum(worst, np.abs(result.dtheta - prev))
-        prev = result.dtheta
+            worst = np.maximum(worst, np.abs(measured - prev))
+        prev = measured
         seen |= "joint4 lower" in result.active_constraints
         q = sim.step(q, result.dtheta, DT)
     assert seen

@@ -127,14 +127,14 @@ def test_trace_conserves_momentum(run_dir: Path, space_robot):
     """Recomputed with pinocchio from the trace alone, momentum stays at h0 to < 1e-6."""
     cols, rows = read_csv(run_dir / "trace.csv")
     assert midpoint_differences(space_robot, cols, rows).max() < 1e-6
-    # Central differences agree except at the step where the range change at 0.8 s
-    # makes the command jump (found from q alone: a kink in θ(t)).
+    # Central differences agree too: the range change at 0.8 s no longer makes the
+    # command jump (the acceleration limit: no kink in θ(t) above a_max·dt per step,
+    # found from q alone), so they are O(dt²) at every sample.
     central = central_differences(space_robot, cols, rows)  # samples k = 1 … N−2
     theta = rows[:, [cols.index(f"q_{j}") for j in space_robot.joint_names]]
     kink = np.linalg.norm(np.diff(theta, 2, axis=0), axis=1) / 1e-3  # [rad/s] per step
-    jumps = kink > 0.01
-    assert 1 <= np.count_nonzero(jumps) <= 3
-    assert central[~jumps].max() < 1e-6
+    assert kink.max() < 0.01
+    assert central.max() < 1e-6
     # ... and the check has teeth: a base that does not react to the arm fails it.
     frozen = rows.copy()
     for c in ("x", "y", "z"):

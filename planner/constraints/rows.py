@@ -62,27 +62,79 @@ def count_active(h: np.ndarray) -> int:
 
 
 @kernel
-def position_rows(t, S, K, joints: Activations, pairs: Activations, witness, s) -> ConstraintRows:
-    """Rows of the active joint-position and clearance constraints, in that order."""
+def smoothstep(x: float) -> float:
+    """0 for ``x ≤ 0``, 1 for ``x ≥ 1``, ``3x² − 2x³`` between (C¹)."""
+    if x <= 0.0:
+        return 0.0
+    if x >= 1.0:
+        return 1.0
+    return x * x * (3.0 - 2.0 * x)
+
+
+@kernel
+def _row(t, S, K, witness, s, k: int, joint: bool, n: int) -> np.ndarray:
+    if joint:
+        return joint_position.compute_jacobian(t.bounded, n, k)
+    return clearance.compute_jacobian(t, S, K, witness, k)
+
+
+@kernel
+def position_rows(
+    t, S, K, joints: Activations, pairs: Activations, witness, s, dtheta_free, forced
+) -> ConstraintRows:
+    """Rows of the active joint-position and clearance constraints, in that order.
+
+    Two forms [ours]:
+
+    - damper (``s.damper_rows``, the default): a row in its buffer acts only when the
+      command without it, ``dtheta_free``, closes the margin faster than ``k_c c``; it
+      then asks ``ċ = −k_c c`` (approach the limit no faster than in proportion to the
+      margin, back out at that rate past it), weighted ``w_c h g(ξ)`` with ``ξ`` the
+      excess approach rate over ``k_c b`` and ``g`` a smoothstep: no row fights a
+      motion that leaves, or approaches slowly enough;
+    - push-back: the row asks the margin to return to the buffer's edge,
+      ``ċ = k_c (b − c)``, weighted ``w_c h``, whatever the motion.
+
+    ``forced`` (joint rows then pair rows): activations overridden by the caller; such a
+    row always acts (``g = 1``).
+    """
     n = K.shape[1]
-    k_total = count_active(joints.h) + count_active(pairs.h)
-    J = np.zeros((k_total, n))
-    rate = np.empty(k_total)
-    weight = np.empty(k_total)
+    m_j = joints.h.shape[0]
+    m = m_j + pairs.h.shape[0]
+    J = np.zeros((m, n))
+    rate = np.empty(m)
+    weight = np.empty(m)
     r = 0
-    for k in range(joints.h.shape[0]):
-        if joints.h[k] > 0.0:
-            J[r] = joint_position.compute_jacobian(t.bounded, n, k)
-            rate[r] = joint_position.compute_rate(joints.margin[k], s)
-            weight[r] = s.constraint_weight * joints.h[k]
-            r += 1
-    for k in range(pairs.h.shape[0]):
-        if pairs.h[k] > 0.0:
-            J[r] = clearance.compute_jacobian(t, S, K, witness, k)
-            rate[r] = clearance.compute_rate(pairs.margin[k], s)
-            weight[r] = s.constraint_weight * pairs.h[k]
-            r += 1
-    return ConstraintRows(J, rate, weight)
+    for k in range(m):
+        joint = k < m_j
+        h = joints.h[k] if joint else pairs.h[k - m_j]
+        if h <= 0.0:
+            continue
+        c = joints.margin[k] if joint else pairs.margin[k - m_j]
+        b = s.joint_limit_buffer if joint else s.clearance_buffer
+        row = _row(t, S, K, witness, s, k if joint else k - m_j, joint, n)
+        if s.damper_rows:
+            target = -s.constraint_gain * c
+            g = 1.0
+            if not forced[k]:
+                approach = 0.0
+                for a in range(n):
+                    approach += row[a] * dtheta_free[a]
+                g = smoothstep((target - approach) / (s.constraint_gain * b))
+            if g <= 0.0:
+                continue
+            J[r] = row
+            rate[r] = target
+            weight[r] = s.constraint_weight * h * g
+        else:
+            J[r] = row
+            if joint:
+                rate[r] = joint_position.compute_rate(c, s)
+            else:
+                rate[r] = clearance.compute_rate(c, s)
+            weight[r] = s.constraint_weight * h
+        r += 1
+    return ConstraintRows(J[:r].copy(), rate[:r].copy(), weight[:r].copy())
 
 
 @kernel

@@ -22,26 +22,39 @@ import numpy as np
 
 from ..kernels import kernel
 from ..kernels.linalg import matmul, matvec, singular_values
-from .common import Problem, accumulate, ee_damping, primary_damped, solve_normal
+from .common import (
+    Problem,
+    accumulate,
+    ee_damping,
+    primary_damped,
+    solve_normal,
+    variable_damping,
+)
 
 
 @kernel
-def reaction_penalty(problem: Problem, s) -> float:
-    """``μ_eff = μ · min(1, σ_k(J_g P) / ε_AS)²`` [ours].
+def secondary_weights(problem: Problem, s) -> tuple[float, float]:
+    """``(μ, λ²)`` of the secondary least squares [ours].
 
-    ``μ ‖(I − P) θ̇‖²`` steers the secondary's joint-space solution toward motions that
-    survive the projection (much faster tracking), but as ``μ → ∞`` it would become
-    ``(J_g P)⁺`` and bring the algorithmic singularity back. Fading ``μ`` with the
-    RNS-restricted task's smallest relevant singular value (inspected, never inverted)
-    returns to the plain law near an algorithmic singularity.
+    ``μ ‖(I − P) θ̇‖²`` steers the joint-space solution toward motions that survive the
+    projection: without it ``P`` removes most of a least-squares solution that leans
+    on the shoulder, and tracking crawls. As ``μ`` grows the secondary tends to the
+    reaction-null-space-restricted least squares, ``(J_g P)^#`` — which would bring
+    the algorithmic singularity back if it were inverted plainly; so the damping
+    grows as ``σ_k(J_g P)`` (k = min(m, n − 3), inspected, never inverted) falls below
+    ``as_epsilon``: ``λ² = λ_min² + λ²_ee(σ_min(J_g)) + λ²_AS(σ_k(J_g P))``, each variable
+    damping of the Nakamura form. The gain of the secondary is then bounded by
+    ``1/(2λ)`` near an algorithmic singularity, and is the plain inverse far from it.
     """
     J = problem.ee.J
     m, n = J.shape
+    lambda2 = ee_damping(problem, s)
     k = min(m, n - 3)
-    if s.reaction_penalty <= 0.0 or not problem.attitude_enabled or k <= 0:
-        return 0.0
+    if not problem.attitude_enabled or k <= 0:
+        return 0.0, lambda2
     sigma_k = singular_values(matmul(J, problem.ff.P))[k - 1]
-    return s.reaction_penalty * min(1.0, sigma_k / s.as_epsilon) ** 2
+    lambda2 += variable_damping(sigma_k, s.as_epsilon, s.as_damping_max)
+    return s.reaction_penalty, lambda2
 
 
 @kernel
@@ -53,13 +66,13 @@ def solve_compensated(problem: Problem, s, compensate: bool) -> np.ndarray:
     if compensate:  # "null-space task compensation in the joint space"
         rate_ee = rate_ee - matvec(ee.J, dtheta_1)
         rate_c = rate_c - matvec(c.J, dtheta_1)
-    mu = reaction_penalty(problem, s)
+    mu, lambda2 = secondary_weights(problem, s)
     # μ ‖(I − P) θ̇‖² = μ θ̇ᵀ (I − P) θ̇, since I − P is a symmetric projector.
     H = mu * ff.P_perp if mu > 0.0 else np.zeros((n, n))
     g = np.zeros(n)
     accumulate(H, g, ee.J, rate_ee, np.ones(ee.J.shape[0]))
     accumulate(H, g, c.J, rate_c, c.weight)
-    dtheta_2 = solve_normal(H, g, ee_damping(problem, s))
+    dtheta_2 = solve_normal(H, g, lambda2)
     if not problem.attitude_enabled:
         return dtheta_2
     return dtheta_1 + matvec(ff.P, dtheta_2)

@@ -1,6 +1,8 @@
 """Secondary task: end-effector position, with optional weighted orientation.
 
-``ẋ* = ẋ_ref + K_e e`` with the speed clipped; position-only when
+``ẋ* = ẋ_ref + clip(K_e e)``: the feedback's speed is capped at ``ee_max_speed`` (a far
+target is approached at that speed), a feed-forward ``ẋ_ref`` (a line's or a planned
+path's own speed) is followed as given [ours]; position-only when
 ``ee_orientation_weight == 0`` (3 rows), otherwise 6 rows with the angular rows scaled
 by ``√w`` (so that the least squares weighs them by ``w``). Rows ``J_g θ̇ ≈ ẋ* − ẋ_0``
 (paper Eq. 2 and 7).
@@ -50,7 +52,7 @@ def command(ff, p_ee, R_ee, p_target, R_target, v_ref, s, enabled: bool) -> Task
     m = rows(s, enabled)
     rate = np.empty(m)
     if m > 0:
-        v_cmd = clip_norm(v_ref + s.ee_gain * error[:3], s.ee_max_speed)  # [m/s]
+        v_cmd = v_ref + clip_norm(s.ee_gain * error[:3], s.ee_max_speed)  # [m/s]
         rate[:3] = v_cmd - ff.xdot_ee0[:3]
     if m == 6:
         sw = math.sqrt(s.ee_orientation_weight)
