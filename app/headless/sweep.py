@@ -50,6 +50,19 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         action="store_true",
         help="targets uniform in the shell, reachable or not (default: attitude-reachable)",
     )
+    parser.add_argument(
+        "--mode",
+        choices=("local", "planned"),
+        default="local",
+        help="local: the law alone; planned: where the law alone ends more than 5 mm short, "
+        "up to 8 reconfigured reaches (planner/reach/search.py, README: Reach)",
+    )
+    parser.add_argument(
+        "--ceiling",
+        action="store_true",
+        help="also search, with a generous budget, for a path to every target no solver "
+        "reached: the share of targets reachable at all with the attitude held",
+    )
     parser.add_argument("--workers", type=int, default=0, help="processes (0: all cores)")
     parser.add_argument("--ray", metavar="ADDRESS", help="run episodes on a Ray cluster")
     add_rate_option(parser)
@@ -66,7 +79,11 @@ class Episode(NamedTuple):
     move: float
     hold: float
     rate: float
+    mode: str = "local"  # "local" | "planned" | "ceiling"
 
+
+PLANNED_CANDIDATES = 8  # reconfigurations tried per target in planned mode
+CEILING_CANDIDATES = 24  # ... for the ceiling (a generous budget)
 
 _CACHE: dict[Any, Any] = {}
 
@@ -83,21 +100,30 @@ def run_episode(episode: Episode) -> dict[str, Any]:
     """One reach in this process (the planner and simulator are built per episode)."""
     from space_teleop.planner.planner import Planner
     from space_teleop.planner.reach.episode import run_reach
+    from space_teleop.planner.reach.search import search_reach
     from space_teleop.planner.simulator import Simulator
     from space_teleop.planner.types import PlannerSettings
 
     robot = _robot(episode.robot_spec)
     planner = Planner(robot, PlannerSettings(solver=episode.solver))
-    result = run_reach(
-        planner,
-        Simulator(robot),
-        robot.q_home(),
-        np.array(episode.p_target),
-        move=episode.move,
-        hold=episode.hold,
-        rate=episode.rate,
-    )
-    return {"solver": episode.solver, "target": episode.target, **result._asdict()}
+    sim, q0, p = Simulator(robot), robot.q_home(), np.array(episode.p_target)
+    kw = {"move": episode.move, "hold": episode.hold, "rate": episode.rate}
+    row: dict[str, Any] = {"solver": episode.solver, "target": episode.target}
+    if episode.mode == "local":
+        result = run_reach(planner, sim, q0, p, **kw)
+        row["mode_used"] = "local"
+    else:
+        ceiling = episode.mode == "ceiling"
+        found = search_reach(
+            planner, sim, q0, p, **kw, seed=episode.target,
+            candidates=CEILING_CANDIDATES if ceiling else PLANNED_CANDIDATES,
+        )  # fmt: skip
+        result = found.result
+        row["mode_used"] = "local" if found.candidate == 0 else "planned"
+        row["local_end_error"] = found.law_alone.end_error
+        row["candidates_tried"] = found.tried
+        row["search_wall_time"] = found.wall_time
+    return {**row, **result._asdict()}
 
 
 def _run_local(episodes: list[Episode], workers: int, progress: Progress) -> list[dict]:
@@ -214,16 +240,22 @@ def sweep(
     move: float,
     hold: float,
     rate: float,
+    mode: str = "local",
     workers: int = 0,
     ray_address: str | None = None,
     progress: Callable[[int, int], None] | None = None,
+    only: list[int] | None = None,
 ) -> tuple[list[dict], dict[str, Any]]:
-    """Every (solver, target) episode; returns the rows and the per-solver summary."""
+    """Every (solver, target) episode; returns the rows and the per-solver summary.
+
+    ``only``: run just these target indices (the ceiling's unreached ones)."""
+    which = range(len(targets)) if only is None else only
     episodes = [
-        Episode(robot.spec, solver, i, tuple(float(x) for x in t.p_world_ee), move, hold, rate)
+        Episode(robot.spec, solver, i, tuple(float(x) for x in targets[i].p_world_ee), move,
+                hold, rate, mode)
         for solver in solvers
-        for i, t in enumerate(targets)
-    ]
+        for i in which
+    ]  # fmt: skip
     bar = Progress("sweep", len(episodes))
     if progress is not None:
         bar.update = lambda done: progress(done, len(episodes))  # type: ignore[method-assign]
@@ -235,6 +267,30 @@ def sweep(
     )
     bar.close()
     return rows, summarise(rows, targets, 1.0 / rate)
+
+
+def _ceiling(robot, targets, rows, args) -> dict[str, Any]:
+    """Targets reached within 5 mm by any prioritised solver (attitude held to 1e-3°), then
+    the reach planner with a generous budget on the rest."""
+    held = [r for r in rows if r["solver"] in PRIORITISED and r["max_attitude_error_deg"] <= 1e-3]
+    reached = {r["target"] for r in held if r["end_error"] < SUCCESS_RADIUS}
+    rest = [i for i in range(len(targets)) if i not in reached]
+    extra, _ = sweep(
+        robot, ["hybrid"], targets, move=args.move, hold=args.hold, rate=args.rate,
+        mode="ceiling", workers=args.workers, ray_address=args.ray, only=rest,
+    )  # fmt: skip
+    found = {
+        r["target"] for r in extra
+        if r["end_error"] < SUCCESS_RADIUS and r["max_attitude_error_deg"] <= 1e-3
+    }  # fmt: skip
+    return {
+        "share": (len(reached) + len(found)) / len(targets),
+        "by_solvers": sorted(reached),
+        "by_planner": sorted(found),
+        "searched": len(rest),
+        "planner_reached": len(found),
+        "episodes": extra,
+    }
 
 
 def run(args: argparse.Namespace) -> int:
@@ -264,9 +320,13 @@ def run(args: argparse.Namespace) -> int:
         move=args.move,
         hold=args.hold,
         rate=args.rate,
+        mode=args.mode,
         workers=args.workers,
         ray_address=args.ray,
     )
+    ceiling = None
+    if args.ceiling:
+        ceiling = _ceiling(robot, targets, rows, args)
     wall = time.perf_counter() - t0
     kind = "unfiltered" if args.unfiltered else "attitude-reachable"
     header = (
@@ -286,13 +346,22 @@ def run(args: argparse.Namespace) -> int:
         ],
         "episodes": rows,
         "summary": summary,
+        "ceiling": ceiling,
         "prioritised": sorted(PRIORITISED & set(solvers)),
         "wall_time_s": wall,
     }  # fmt: skip
     (tmp / "sweep.json").write_text(json.dumps(record, indent=1))
-    (tmp / "sweep.md").write_text(markdown(summary, header))
+    text = markdown(summary, header)
+    if ceiling is not None:
+        text += (
+            f"\nCeiling: {100 * ceiling['share']:.0f} % of the targets reached within 5 mm with "
+            f"the attitude held throughout, by any prioritised solver above or by the search "
+            f"with {CEILING_CANDIDATES} reconfigurations on the others "
+            f"({ceiling['planner_reached']} of {ceiling['searched']} searched).\n"
+        )
+    (tmp / "sweep.md").write_text(text)
     commit(tmp, args.out)
-    print(markdown(summary, header))
+    print(text)
     print(f"wrote {args.out}/sweep.json and sweep.md")
     return 0
 

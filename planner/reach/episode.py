@@ -2,15 +2,15 @@
 
 The steps are the planner's own (:func:`planner.batch.run_chunk`, compiled, with the
 exact-distance steps through :meth:`Planner.step`), exactly as the sandbox's loop would
-run them at the same rate. A planned path (:mod:`.plan`), when given, replaces the line:
-the end effector follows the plan's samples with the joints' posture reference.
+run them at the same rate. A posture bias (:mod:`.search`), when given, adds a joint
+posture reference for the first part of the move.
 """
 
 from __future__ import annotations
 
 import math
 import time
-from typing import NamedTuple
+from typing import TYPE_CHECKING, NamedTuple
 
 import numpy as np
 
@@ -18,6 +18,9 @@ from ..batch import Buffers, run_chunk
 from ..planner import Planner
 from ..simulator import Simulator
 from ..types import Targets
+
+if TYPE_CHECKING:
+    from .search import PostureBias
 
 CHUNK = 2000  # steps per compiled call
 SUCCESS_RADIUS = 5e-3  # [m] a reach "ends within 5 mm"
@@ -57,8 +60,17 @@ def run_reach(
     hold: float = 3.0,
     rate: float = 1000.0,
     targets: Targets | None = None,
+    posture: PostureBias | None = None,
+    history: list[np.ndarray] | None = None,
 ) -> ReachResult:
-    """From ``q0`` (at rest), a ``move`` [s] cosine line to ``p_target``, then ``hold`` [s]."""
+    """From ``q0`` (at rest), a ``move`` [s] cosine line to ``p_target``, then ``hold`` [s].
+
+    ``posture``: reconfigure first: until ``posture.release`` seconds the end-effector
+    task is off and the joints follow ``posture.theta`` inside the reaction null space
+    (the attitude stays the primary task); then the line runs from where the end
+    effector is, over what is left of ``move``. ``history``: a list that receives the
+    commanded θ̇ (steps × n).
+    """
     dt = 1.0 / rate
     steps = int(round((move + hold) * rate))
     base = targets if targets is not None else planner.default_targets(q0)
@@ -75,16 +87,30 @@ def run_reach(
     stats = _Stats()
     q = np.ascontiguousarray(q0, dtype=float).copy()
     wall0 = time.perf_counter()
+    release = 0 if posture is None else min(steps, int(round(posture.release * rate)))
+    t_line, line = 0.0, move  # [s] the line's start and duration
+    ee_on = planner.settings.ee_enabled
+    planner.settings.ee_enabled = ee_on and release == 0
     k = 0
     while k < steps:
         k1 = min(steps, k + size)
+        if k < release < k1:
+            k1 = release  # the reconfiguration ends between chunks
+        if k == release and release > 0:  # reach from where the reconfiguration left it
+            planner.settings.ee_enabled = ee_on
+            p0 = planner.default_targets(q).p_world_ee.copy()
+            t_line, line = k * dt, max(move - k * dt, dt)
         times = np.arange(k, k1) * dt
-        p_line, v_line = cosine_line(p0, p_target, move, times)
+        p_line, v_line = cosine_line(p0, p_target, line, times - t_line)
+        theta_ref = dtheta_ref = None
+        if k < release:
+            theta_ref = np.broadcast_to(posture.theta, (k1 - k, planner.robot.n)).copy()
+            dtheta_ref = np.zeros_like(theta_ref)
         zeros = np.zeros_like(p_line)
         R_tab = np.broadcast_to(R_base, (k1 - k, 3, 3)).copy()
         done, q_next = run_chunk(
             planner, q, 0, k1 - k, p_line, R_tab, zeros, v_line, base.R_world_ee,
-            base.obstacle_center, base.obstacle_radius, dt, buf,
+            base.obstacle_center, base.obstacle_radius, dt, buf, theta_ref, dtheta_ref,
         )  # fmt: skip
         rows = done
         if done < k1 - k:  # a step needs coal: through Planner.step
@@ -95,6 +121,8 @@ def run_reach(
                 v_ref_world_ee=v_line[done].copy(),
                 obstacle_center=base.obstacle_center,
                 obstacle_radius=base.obstacle_radius,
+                theta_ref=np.zeros(0) if theta_ref is None else theta_ref[done].copy(),
+                dtheta_ref=np.zeros(0) if dtheta_ref is None else dtheta_ref[done].copy(),
             )
             result = planner.step(q_next, t, dt)
             buf.q[done] = q_next
@@ -104,9 +132,12 @@ def run_reach(
             q_next = sim.step(q_next, result.dtheta, dt)
             rows = done + 1
         stats.add(planner.robot, buf, rows, prev, lower, upper, v_max, a_max, dt)
+        if history is not None:
+            history.append(buf.dtheta[:rows].copy())
         prev = buf.dtheta[rows - 1].copy()
         k += rows
         q = q_next
+    planner.settings.ee_enabled = ee_on
     final = planner.step(q, _final_targets(base, p_target, R_base), dt)
     end_error = float(np.linalg.norm(final.ee_position_error))
     return stats.result(end_error, time.perf_counter() - wall0, steps)
