@@ -34,6 +34,8 @@ COLUMNS = (
     ("limit viol. (worst °)", None, ""),
     ("max ‖θ̇‖ [rad/s]", lambda s: s["max_dtheta_norm"], "{:.3g}"),
     ("max speed / limit", lambda s: s["max_speed_ratio"], "{:.3g}"),
+    ("max Δθ̇ / a_max·dt", lambda s: s.get("max_accel_ratio", float("nan")), "{:.3f}"),
+    ("peak τ / effort", None, ""),
     ("transitions", lambda s: s["constraint_transitions"], "{:d}"),
     ("active % pos/speed/clear.", None, ""),
     ("step median/p99 [µs]", None, ""),
@@ -81,11 +83,20 @@ def _cell(summary: dict[str, Any], col) -> str:
         f = summary.get("active_fraction_by_kind", {})
         kinds = ("joint_position", "joint_velocity", "clearance")
         return "/".join(f"{100 * f.get(k, 0.0):.0f}" for k in kinds)
+    if name.startswith("peak τ"):
+        return _torque(summary)
     if name.startswith("step median"):
         st = summary["planner_step_us"]
         return f"{st['median']:.0f} / {st['p99']:.0f}"
     text = fmt.format(get(summary))
     return f"({text})" if name.startswith("ee ") and _ee_off(summary) else text
+
+
+def _torque(summary: dict[str, Any]) -> str:
+    t = summary.get("torque")
+    if not t:
+        return "–"
+    return f"{t['worst_effort_ratio']:.2f} ({t['worst_joint']})"
 
 
 def markdown(results: dict[str, dict[str, dict[str, Any]]], meta: dict[str, Any]) -> str:
@@ -102,7 +113,10 @@ def markdown(results: dict[str, dict[str, dict[str, Any]]], meta: dict[str, Any]
         "constraint activations switching on or off. Active %: share of the run with at "
         "least one joint-position / joint-speed / clearance row active. Speed / limit: max "
         "over joints of |θ̇ᵢ| / v_max,i. (…): end-effector error where the scenario turns "
-        "that task off (drift, not a tracking error). Prioritised solvers: "
+        "that task off (drift, not a tracking error). Δθ̇ / a_max·dt: the largest per-step "
+        "change of any joint's command over its acceleration limit's step. Peak τ / effort: "
+        "the largest joint torque the motion needs (RNEA on the free-floating model, no "
+        "gravity) over that joint's URDF effort limit. Prioritised solvers: "
         f"{', '.join(f'`{p}`' for p in meta['prioritised'])}. Step times are wall-clock on a "
         "shared machine (noisy).",
         "",
@@ -113,6 +127,11 @@ def markdown(results: dict[str, dict[str, dict[str, Any]]], meta: dict[str, Any]
         ("RMS end-effector error [mm] (task off: drift, not an error)", _ee_rms),
         ("Max ‖θ̇‖ [rad/s]", lambda s: f"{s['max_dtheta_norm']:.3g}"),
         ("Joint-limit violations", lambda s: f"{s['joint_limit_violations']['count']}"),
+        (
+            "Largest per-step command change / a_max·dt (≤ 1: within the acceleration limit)",
+            lambda s: f"{s.get('max_accel_ratio', float('nan')):.3f}",
+        ),
+        ("Peak joint torque / URDF effort (inverse dynamics)", _torque),
     )
     lines += ["## Overview", ""]
     for title, get in overview:

@@ -25,6 +25,7 @@ import numpy as np
 
 from space_teleop.planner.model import RobotModel
 from space_teleop.planner.planner import SOLVER_NAMES, Planner
+from space_teleop.planner.torques import torque_report
 from space_teleop.planner.types import PlannerSettings, Targets
 
 from ..errors import AppError
@@ -217,6 +218,22 @@ def _run_batch(
                    every, "batch")  # fmt: skip
 
 
+def _torques(trace: TraceRecorder, rate: float, every: int) -> dict[str, Any] | None:
+    """Peak joint torques by inverse dynamics (:mod:`planner.torques`); needs every step
+    recorded (``--every 1``): the accelerations are the steps' command changes."""
+    if every != 1 or trace.count < 3:
+        return None
+    k = trace.count
+    report = torque_report(trace.robot, trace.q[:k], trace.dq[:k], 1.0 / rate)
+    names = [j.name for j in trace.robot.joints]
+    return {
+        "peak_Nm": {name: float(p) for name, p in zip(names, report.peak, strict=True)},
+        "worst_effort_ratio": report.worst_ratio,  # max_i peak_i / effort_i
+        "worst_joint": names[report.worst_joint],
+        "base_residual": report.base_residual,  # [N, N m] the discretisation's, ≈ 0
+    }
+
+
 def _result(
     trace: TraceRecorder,
     step_times: list[float],
@@ -231,6 +248,11 @@ def _result(
     engine: str,
 ) -> RunResult:
     summary = trace.summary()
+    summary["torque"] = _torques(trace, rate, every)
+    if every == 1 and trace.count > 1:  # per-step command change over a_max·dt
+        a_max = Planner(trace.robot, scenario.planner_settings(solver)).acceleration_limits
+        change = np.abs(np.diff(trace.dq[: trace.count], axis=0))
+        summary["max_accel_ratio"] = float((change / (a_max / rate)).max())
     st = np.array(step_times) * 1e6
     summary.update(
         {
