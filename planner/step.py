@@ -33,7 +33,7 @@ from .kernels import kernel
 from .kernels.distance import clearance_distances
 from .kernels.dynamics import centroidal_map_into
 from .kernels.linalg import matmul, matvec
-from .solvers import Problem, holds_attitude, is_prioritised, solve
+from .solvers import holds_attitude, is_prioritised, make_problem, solve, with_rows
 from .tasks import attitude, end_effector, posture
 
 
@@ -133,7 +133,8 @@ def plan_step(
         no_motion = np.zeros(n)
         first = stack(position_rows(t, w.S, ff.K, joints, pairs, w.witness, s, no_motion, forced),
                       base_rows)  # fmt: skip
-    dtheta = solve(law, Problem(ff, att, ee, first, att_on), s)
+    problem = make_problem(ff, att, ee, first, att_on)
+    dtheta = solve(law, problem, s)
     rows = first
     if s.damper_rows:
         rows = stack(position_rows(t, w.S, ff.K, joints, pairs, w.witness, s, dtheta, forced),
@@ -149,7 +150,7 @@ def plan_step(
     else:
         speeds = Activations(speeds.margin[:0], speeds.h[:0])
     if rows.J.shape[0] > first.J.shape[0]:
-        dtheta = solve(law, Problem(ff, att, ee, rows, att_on), s)
+        dtheta = solve(law, with_rows(problem, rows), s)
     finite = ff.ok
     for i in range(n):
         if not math.isfinite(dtheta[i]):

@@ -10,7 +10,7 @@ import numpy as np
 from ..errors import UnknownSolver
 from ..kernels import kernel
 from . import chiaverini, ee_only, extended_ls, hybrid, rns_strict
-from .common import Problem
+from .common import Problem, make_problem, with_rows
 
 SOLVER_NAMES: tuple[str, ...] = (
     "hybrid",
@@ -63,4 +63,12 @@ def solve(law: int, problem: Problem, s) -> np.ndarray:
     return ee_only.solve(problem, s)
 
 
-__all__ = ["PRIORITISED", "SOLVER_NAMES", "Problem", "law_code", "solve"]
+__all__ = [
+    "PRIORITISED",
+    "SOLVER_NAMES",
+    "Problem",
+    "law_code",
+    "make_problem",
+    "solve",
+    "with_rows",
+]

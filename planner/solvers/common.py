@@ -28,6 +28,28 @@ class Problem(NamedTuple):
     ee: TaskRows  # end-effector rows (0, 3 or 6)
     constraints: ConstraintRows  # active constraint rows and their weights w_c h
     attitude_enabled: bool  # the law holds the attitude (ee-only never does)
+    sigma_ee: np.ndarray  # singular values of the ee rows' J_g (empty: no rows)
+    sigma_ee_p: np.ndarray  # ... of J_g P (the task restricted to the reaction null space)
+
+
+@kernel
+def make_problem(ff, attitude, ee, constraints, attitude_enabled) -> Problem:
+    """A :class:`Problem`, with the spectra the damping reads computed once per step."""
+    if ee.J.shape[0] == 0:
+        return Problem(ff, attitude, ee, constraints, attitude_enabled, np.zeros(0), np.zeros(0))
+    return Problem(
+        ff, attitude, ee, constraints, attitude_enabled,
+        singular_values(ee.J), singular_values(matmul(ee.J, ff.P)),
+    )  # fmt: skip
+
+
+@kernel
+def with_rows(problem: Problem, constraints: ConstraintRows) -> Problem:
+    """The same step's problem with other constraint rows (the spectra are kept)."""
+    return Problem(
+        problem.ff, problem.attitude, problem.ee, constraints, problem.attitude_enabled,
+        problem.sigma_ee, problem.sigma_ee_p,
+    )  # fmt: skip
 
 
 @kernel
@@ -79,10 +101,9 @@ def primary_damped(problem: Problem, s) -> np.ndarray:
 def ee_damping(problem: Problem, s) -> float:
     """λ² of the secondary least squares: the floor plus the ee rows' variable damping."""
     lambda2 = s.damping_min**2
-    J = problem.ee.J
-    if J.shape[0] > 0:
-        sigma = singular_values(J)
-        lambda2 += variable_damping(sigma[-1], s.damping_epsilon_ee, s.damping_max_ee)
+    if problem.sigma_ee.shape[0] > 0:
+        sigma_min = problem.sigma_ee[-1]
+        lambda2 += variable_damping(sigma_min, s.damping_epsilon_ee, s.damping_max_ee)
     return lambda2
 
 

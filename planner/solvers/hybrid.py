@@ -21,7 +21,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..kernels import kernel
-from ..kernels.linalg import matmul, matvec, singular_values
+from ..kernels.linalg import matvec
 from .common import (
     Problem,
     accumulate,
@@ -52,7 +52,7 @@ def secondary_weights(problem: Problem, s) -> tuple[float, float]:
     k = min(m, n - 3)
     if not problem.attitude_enabled or k <= 0:
         return 0.0, lambda2
-    sigma_k = singular_values(matmul(J, problem.ff.P))[k - 1]
+    sigma_k = problem.sigma_ee_p[k - 1]
     lambda2 += variable_damping(sigma_k, s.as_epsilon, s.as_damping_max)
     return s.reaction_penalty, lambda2
 
