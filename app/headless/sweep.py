@@ -152,17 +152,22 @@ def _run_ray(episodes: list[Episode], address: str, progress: Progress) -> list[
         import ray
     except ImportError:
         raise AppError('--ray needs Ray: pip install ".[ray]"') from None
+    started = not ray.is_initialized()
     ray.init(address=address, ignore_reinit_error=True, log_to_driver=False)
-    remote = ray.remote(run_episode)
-    pending = {remote.remote(e): i for i, e in enumerate(episodes)}
-    out: list[dict | None] = [None] * len(episodes)
-    done = 0
-    while pending:
-        ready, _ = ray.wait(list(pending), num_returns=1)
-        for ref in ready:
-            out[pending.pop(ref)] = ray.get(ref)
-            done += 1
-            progress.update(done)
+    try:
+        remote = ray.remote(run_episode)
+        pending = {remote.remote(e): i for i, e in enumerate(episodes)}
+        out: list[dict | None] = [None] * len(episodes)
+        done = 0
+        while pending:
+            ready, _ = ray.wait(list(pending), num_returns=1)
+            for ref in ready:
+                out[pending.pop(ref)] = ray.get(ref)
+                done += 1
+                progress.update(done)
+    finally:
+        if started:  # a local instance we started, or our connection to a cluster
+            ray.shutdown()
     return out  # type: ignore[return-value]
 
 

@@ -1,0 +1,51 @@
+"""``space-teleop sweep`` (app/headless/sweep.py): the table, the JSON, Ray = processes."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+from space_teleop.app.cli import main
+
+TINY = ["sweep", "--count", "3", "--seed", "4", "--radius", "0.15", "--move", "1.0",
+        "--hold", "0.5", "--solvers", "hybrid,chiaverini"]  # fmt: skip
+
+
+def _episodes(out: Path) -> dict[tuple[str, int], dict]:
+    data = json.loads((out / "sweep.json").read_text())
+    return {(r["solver"], r["target"]): r for r in data["episodes"]}
+
+
+def test_sweep_writes_every_episode_and_a_table(tmp_path: Path):
+    out = tmp_path / "local"
+    assert main([*TINY, "--workers", "2", "--out", str(out)]) == 0
+    episodes = _episodes(out)
+    assert sorted(episodes) == [(s, i) for s in ("chiaverini", "hybrid") for i in range(3)]
+    for r in episodes.values():
+        assert r["position_violations"] == r["speed_violations"] == 0
+        assert r["acceleration_violations"] == 0
+        assert r["max_command_change_ratio"] <= 1.0 + 1e-6
+    summary = json.loads((out / "sweep.json").read_text())["summary"]
+    share = sum(r["end_error"] < 5e-3 for (s, _), r in episodes.items() if s == "hybrid") / 3
+    assert summary["hybrid"]["share_within_5mm"] == share
+    table = (out / "sweep.md").read_text()
+    assert "| `hybrid` |" in table and "| `chiaverini` |" in table
+
+
+def test_ray_runs_the_same_episodes(tmp_path: Path):
+    """On a local Ray instance (``--ray local``) the episodes are those of the process
+    pool, bit for bit: each is deterministic and independent of where it runs."""
+    pool, on_ray = tmp_path / "pool", tmp_path / "ray"
+    assert main([*TINY, "--workers", "1", "--out", str(pool)]) == 0
+    assert main([*TINY, "--ray", "local", "--out", str(on_ray)]) == 0
+    a, b = _episodes(pool), _episodes(on_ray)
+    assert a.keys() == b.keys()
+    for key in a:
+        assert a[key]["end_error"] == b[key]["end_error"]
+        assert a[key]["max_attitude_error_deg"] == b[key]["max_attitude_error_deg"]
+
+
+def test_bad_solver_is_a_clear_error(tmp_path: Path, capsys):
+    assert main(["sweep", "--solvers", "magic", "--out", str(tmp_path / "x")]) == 2
+    assert "magic" in capsys.readouterr().err
+    assert not (tmp_path / "x").exists()
