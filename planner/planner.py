@@ -18,7 +18,7 @@ import pinocchio as pin
 
 from .constraints import joint_position, joint_velocity
 from .constraints.clearance import ClearancePairs
-from .errors import InvalidJointRange, InvalidSetting
+from .errors import InvalidSetting
 from .kernels import INTERPRETED
 from .kernels.linalg import singular_values
 from .kinematics import compute_kinematics
@@ -32,6 +32,7 @@ from .types import (
     PlannerSettings,
     StepResult,
     Targets,
+    check_joint_range,
     check_target_field,
 )
 from .types import validate_targets as _validate_targets
@@ -150,22 +151,8 @@ class Planner:
 
     def set_joint_range(self, index: int, lower: float, upper: float) -> None:
         """Narrow or widen joint ``index``'s range (within its URDF limits)."""
-        joint = self.robot.joints[index]
-        if not joint.bounded:
-            raise InvalidJointRange(f"joint '{joint.name}' is continuous: it has no range")
-        lo, hi = float(lower), float(upper)
-        if not (math.isfinite(lo) and math.isfinite(hi)):
-            raise InvalidJointRange(f"joint '{joint.name}': range [{lo}, {hi}] is not finite")
-        if lo > hi:
-            raise InvalidJointRange(f"joint '{joint.name}': range [{lo}, {hi}] is reversed")
-        eps = 1e-9
-        if lo < joint.lower - eps or hi > joint.upper + eps:
-            raise InvalidJointRange(
-                f"joint '{joint.name}': range [{lo:.4f}, {hi:.4f}] is outside its URDF limits "
-                f"[{joint.lower:.4f}, {joint.upper:.4f}]"
-            )
-        self.lower[index] = max(lo, joint.lower)
-        self.upper[index] = min(hi, joint.upper)
+        lo, hi = check_joint_range(self.robot, index, lower, upper)
+        self.lower[index], self.upper[index] = lo, hi
 
     def reset(self) -> None:
         """Forget the previous command (after a reset of the state)."""

@@ -16,11 +16,12 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
-from .errors import InvalidSetting, InvalidTarget
+from .errors import InvalidJointRange, InvalidSetting, InvalidTarget
 
 ROTATION_TOL = 1e-6  # |RᵗR − I| accepted for a rotation target
 MAX_TARGET_DISTANCE = 100.0  # [m] from the world origin: farther is a typo, not a target
 MAX_JOINTS = 64  # a posture reference longer than this is refused unread
+RANGE_TOL = 1e-9  # [rad or m] a bound this far outside the URDF's is rounding, not an error
 
 
 @dataclass
@@ -323,3 +324,36 @@ class StepResult(NamedTuple):
     @property
     def active_constraints(self) -> tuple[str, ...]:
         return self.constraints.active()
+
+
+def check_joint_range(robot: Any, i: Any, lower: Any, upper: Any) -> tuple[float, float]:
+    """Joint ``i``'s new bounds ``(lo, hi)``, clipped to the URDF limits by rounding only.
+
+    A zero-width range (``lower == upper``) is allowed: it locks the joint. A range
+    excluding the current angle is allowed too: the planner brings the joint back.
+    Raises :class:`InvalidJointRange` for a bad index, non-numbers, a continuous joint,
+    non-finite, reversed or out-of-URDF bounds.
+    """
+    if not isinstance(i, int | np.integer) or not 0 <= i < robot.n:
+        raise InvalidJointRange(f"joint index {i!r} out of range 0..{robot.n - 1}")
+    try:
+        lo, hi = float(lower), float(upper)
+    except (TypeError, ValueError):
+        raise InvalidJointRange(
+            f"joint range needs two numbers, got {lower!r}, {upper!r}"
+        ) from None
+    i = int(i)
+    joint = robot.joints[i]
+    lo_urdf, hi_urdf = float(robot.lower[i]), float(robot.upper[i])
+    if not joint.bounded:
+        raise InvalidJointRange(f"{joint.name}: continuous joint, it has no range")
+    if not (np.isfinite(lo) and np.isfinite(hi)):
+        raise InvalidJointRange(f"{joint.name}: range must be finite, got [{lo}, {hi}]")
+    if lo > hi:
+        raise InvalidJointRange(f"{joint.name}: lower {lo:.4f} > upper {hi:.4f}")
+    if lo < lo_urdf - RANGE_TOL or hi > hi_urdf + RANGE_TOL:
+        raise InvalidJointRange(
+            f"{joint.name}: [{lo:.4f}, {hi:.4f}] is outside the URDF limits "
+            f"[{lo_urdf:.4f}, {hi_urdf:.4f}]"
+        )
+    return max(lo, lo_urdf), min(hi, hi_urdf)

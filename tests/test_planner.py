@@ -242,11 +242,11 @@ def test_bad_settings_are_refused(space_robot):
     planner = Planner(space_robot)
     with pytest.raises(UnknownSolver, match="unknown solver 'fast'"):
         planner.set_solver("fast")
-    with pytest.raises(InvalidJointRange, match="reversed"):
+    with pytest.raises(InvalidJointRange, match="lower 0.5000 > upper -0.5000"):
         planner.set_joint_range(0, 0.5, -0.5)
-    with pytest.raises(InvalidJointRange, match="not finite"):
+    with pytest.raises(InvalidJointRange, match="range must be finite"):
         planner.set_joint_range(0, float("nan"), 0.5)
-    with pytest.raises(InvalidJointRange, match="outside its URDF limits"):
+    with pytest.raises(InvalidJointRange, match="outside the URDF limits"):
         planner.set_joint_range(0, -10.0, 0.5)
     lower_before = planner.lower.copy()
     with pytest.raises(InvalidJointRange):

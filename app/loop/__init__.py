@@ -11,11 +11,13 @@
 - :mod:`.presets`: the GUI's preset target motions.
 """
 
+from space_teleop.planner.types import check_joint_range
+
 from .control import ControlLoop
 from .messages import Command, Notice, RobotSnapshot, Snapshot
 from .robot import PlannerFactory, PlannerLike, SimulatedRobot, real_planner_factory
 from .statistics import LoopStats
-from .validation import SETTING_RANGES, check_joint_range, solver_names
+from .validation import SETTING_RANGES, solver_names
 
 __all__ = [
     "SETTING_RANGES",

@@ -14,12 +14,11 @@ from typing import Any
 import numpy as np
 
 from space_teleop.planner.model import RobotModel
-from space_teleop.planner.types import Targets, check_setting, validate_targets
+from space_teleop.planner.types import Targets, check_joint_range, check_setting, validate_targets
 
 from .messages import Command, Motion
 from .presets import check_preset
 from .validation import (
-    check_joint_range,
     check_single_steps,
     check_solver,
     check_target_fields,

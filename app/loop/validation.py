@@ -14,15 +14,17 @@ from typing import Any
 
 import numpy as np
 
-from space_teleop.planner.errors import InvalidJointRange, InvalidTarget, UnknownSolver
-from space_teleop.planner.model import RobotModel
-from space_teleop.planner.types import Targets, check_target_field, setting_fields
+from space_teleop.planner.errors import InvalidTarget, UnknownSolver
+from space_teleop.planner.types import (
+    Targets,
+    check_target_field,
+    setting_fields,
+)
 
 from ..errors import AppError
 
 MAX_RATE = 10_000.0  # [Hz] highest loop rate accepted
 MAX_SINGLE_STEPS = 100_000
-RANGE_TOL = 1e-9  # [rad or m] a bound this far outside the URDF's is rounding, not an error
 
 # Accepted values of the numeric PlannerSettings fields: (lowest, highest, lowest allowed?),
 # derived from the settings' own metadata (planner.types).
@@ -37,39 +39,6 @@ def check_rate(rate: float) -> float:
     if not (np.isfinite(rate) and 0.0 < rate <= MAX_RATE):
         raise AppError(f"loop rate must be in (0, {MAX_RATE:g}] Hz, got {rate}")
     return float(rate)
-
-
-def check_joint_range(robot: RobotModel, i: Any, lower: Any, upper: Any) -> tuple[float, float]:
-    """Joint ``i``'s new bounds ``(lo, hi)``, clipped to the URDF limits by rounding only.
-
-    A zero-width range (``lower == upper``) is allowed: it locks the joint. A range
-    excluding the current angle is allowed too: the planner brings the joint back.
-    Raises :class:`InvalidJointRange` for a bad index, non-numbers, a continuous joint,
-    non-finite, reversed or out-of-URDF bounds.
-    """
-    if not isinstance(i, int | np.integer) or not 0 <= i < robot.n:
-        raise InvalidJointRange(f"joint index {i!r} out of range 0..{robot.n - 1}")
-    try:
-        lo, hi = float(lower), float(upper)
-    except (TypeError, ValueError):
-        raise InvalidJointRange(
-            f"joint range needs two numbers, got {lower!r}, {upper!r}"
-        ) from None
-    i = int(i)
-    joint = robot.joints[i]
-    lo_urdf, hi_urdf = float(robot.lower[i]), float(robot.upper[i])
-    if not joint.bounded:
-        raise InvalidJointRange(f"{joint.name}: continuous joint, it has no range")
-    if not (np.isfinite(lo) and np.isfinite(hi)):
-        raise InvalidJointRange(f"{joint.name}: range must be finite, got [{lo}, {hi}]")
-    if lo > hi:
-        raise InvalidJointRange(f"{joint.name}: lower {lo:.4f} > upper {hi:.4f}")
-    if lo < lo_urdf - RANGE_TOL or hi > hi_urdf + RANGE_TOL:
-        raise InvalidJointRange(
-            f"{joint.name}: [{lo:.4f}, {hi:.4f}] is outside the URDF limits "
-            f"[{lo_urdf:.4f}, {hi_urdf:.4f}]"
-        )
-    return max(lo, lo_urdf), min(hi, hi_urdf)
 
 
 def solver_names() -> tuple[str, ...]:
