@@ -12,6 +12,8 @@ import viser
 from viser import _messages
 from viser.extras import ViserUrdf
 
+from ws_client import WsClient, wait_until
+
 from space_teleop.app.sandbox import viser_internals as vi
 from space_teleop.app.sandbox.net import free_port
 from space_teleop.app.sandbox.scene import UrdfPoser, load_urdf
@@ -44,14 +46,18 @@ def server():
 
 def test_every_private_name_still_exists(server, space_robot):
     handle = server.gui.add_slider("probe", 0.0, 1.0, 0.1, 0.5)
+    gizmo = server.scene.add_transform_controls("/probe_gizmo")
     vis = ViserUrdf(server, load_urdf(space_robot), root_node_name="/probe")
     objects = {
         "viser": viser,
         "viser._messages": _messages,
         "ViserServer": server,
         "WebsockServer": getattr(server, "_websock_server", None),
+        "GuiApi": server.gui,
         "GuiInputHandle": handle,
         "_GuiHandleState": getattr(handle, "_impl", None),
+        "TransformControlsHandle": gizmo,
+        "_TransformControlsState": getattr(gizmo, "_impl", None),
         "ViserUrdf": vis,
     }
     assert set(objects) == set(vi.PRIVATE_NAMES)
@@ -69,6 +75,25 @@ def test_the_internals_still_do_their_job(server, space_robot):
     handle._impl.value = "corrupted"
     vi.restore_value(handle, 0.3)
     assert handle.value == 0.3
+    assert vi.input_handle(server, vi.handle_uuid(handle)) is handle
+    sent = []
+    websock = server._websock_server
+    original = websock.queue_message
+    websock.queue_message = sent.append  # what would go to every client
+    try:
+        vi.resend_value(handle)
+        gizmo = server.scene.add_transform_controls("/resent", position=(1.0, 2.0, 3.0))
+        vi.resend_pose(gizmo)
+    finally:
+        websock.queue_message = original
+    assert sent[0].updates == {"value": 0.3}
+    assert [type(m).__name__ for m in sent[-2:]] == ["SetPositionMessage", "SetOrientationMessage"]
+    assert tuple(sent[-2].position) == (1.0, 2.0, 3.0)
+    opened = []
+    vi.on_websocket_open(server, lambda client_id, conn: opened.append(conn))
+    with WsClient(server.get_port()):
+        wait_until(lambda: opened, what="the connection callback")
+    assert hasattr(opened[0], "recv") and hasattr(opened[0].protocol, "max_message_size")
     vi.remove_share_url_handlers(server)
     handlers = server._websock_server._incoming_handlers
     assert _messages.ShareUrlRequest not in handlers

@@ -267,6 +267,40 @@ class ControlLoop(LoopCommands):
             notice=self._notice,
         )
 
+    def restore(self, snap: Snapshot) -> None:
+        """Continue from another loop's snapshot (a restarted or a faster loop process).
+
+        State, last command, targets, settings, bounds, pause and the ghost are taken
+        over, so the next step is the one the other loop would have made: the planner's
+        previous command is the snapshot's θ̇ (no jump). Simulated time carries on; a
+        preset motion in progress does not (it stops, the targets hold). Call before
+        :meth:`run` (loop thread not running).
+        """
+        if self.running:
+            raise LoopError("restore() needs a stopped loop")
+        settings = dataclasses.replace(snap.settings)
+        self.main = SimulatedRobot(self.robot, self._factory, settings, self.h0, snap.q)
+        self.main.dtheta = np.array(snap.dtheta, dtype=float)
+        self.main.result = snap.result
+        _carry_command(self.main.planner, snap.dtheta)
+        for i in range(self.robot.n):
+            lo, hi = float(snap.lower[i]), float(snap.upper[i])
+            if np.isfinite(lo) and np.isfinite(hi) and self.robot.joints[i].bounded:
+                self._guard(self.planner.set_joint_range, i, lo, hi)
+        self.targets = snap.targets.copy()
+        self._motion = None
+        self.paused = bool(snap.paused)
+        self.steps = int(round(snap.t / self.dt))
+        self.ghost = None
+        if snap.ghost is not None:
+            ghost_settings = dataclasses.replace(settings, solver=snap.ghost.solver)
+            ghost = SimulatedRobot(self.robot, self._factory, ghost_settings, self.h0, snap.ghost.q)
+            ghost.dtheta = np.array(snap.ghost.dtheta, dtype=float)
+            _carry_command(ghost.planner, snap.ghost.dtheta)
+            ghost.copy_bounds_from(self.planner, lambda fn, *args: fn(*args))
+            self.ghost = ghost
+        self._snapshot = self._make_snapshot()
+
     def run_steps(self, n: int) -> Snapshot:
         """Run ``n`` ticks synchronously (no thread, no sleeping); returns the snapshot."""
         if self.running:
@@ -326,3 +360,11 @@ class ControlLoop(LoopCommands):
                 self.planner.teaching(self.q)
         except Exception:  # the real step reports it
             log.debug("warm-up step failed", exc_info=True)
+
+
+def _carry_command(planner: Any, dtheta: np.ndarray) -> None:
+    """Make ``dtheta`` [rad/s] the planner's previous command (its acceleration limits
+    start from it), if the planner keeps one (``dtheta_prev``)."""
+    previous = getattr(planner, "dtheta_prev", None)
+    if isinstance(previous, np.ndarray) and previous.shape == np.shape(dtheta):
+        previous[:] = dtheta

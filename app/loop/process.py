@@ -10,26 +10,40 @@ reader thread here drains, keeping only the latest.
 
 In the child the loop is the only busy Python thread, so viser serving clients,
 uploading meshes or running callbacks in this process cannot hold it off.
+
+Lifecycle (issue 12):
+
+- the child ignores SIGINT/SIGHUP (the parent stops it) and exits by itself, with one
+  log line, as soon as its parent dies or its command pipe closes;
+- a supervisor thread here notices a child that died, says why (exit code or
+  signal), and starts a new one from the last snapshot, at most ``max_restarts``
+  times; then :attr:`LoopProcess.failed` says why it gave up;
+- with ``fast_start`` the loop starts at once with the planner's kernels interpreted
+  (``NUMBA_DISABLE_JIT``, at ``interpreted_rate``) while a second child compiles
+  them; when that one is ready it takes over from the interpreted loop's last
+  snapshot (same state, same previous command: no jump).
 """
 
 from __future__ import annotations
 
+import contextlib
 import logging
 import multiprocessing as mp
+import os
 import queue
+import signal
 import threading
 import time
 from pathlib import Path
 from typing import Any
 
 from space_teleop.planner.model import RobotModel, from_urdf
-from space_teleop.planner.planner import warm_up
 from space_teleop.planner.types import PlannerSettings
 
 from ..errors import LoopError
 from .commands import LoopCommands
 from .control import ControlLoop
-from .messages import Command, Motion, Snapshot
+from .messages import Command, Motion, Notice, Snapshot
 from .robot import PlannerFactory
 from .scheduler import try_realtime_priority
 from .statistics import LoopStats, idle_stats
@@ -38,8 +52,12 @@ from .validation import check_rate
 log = logging.getLogger(__name__)
 
 _CONTEXT = mp.get_context("spawn")  # no fork of a process with running threads
+_ENV_LOCK = threading.Lock()  # os.environ is changed around a spawn (interpreted child)
 _STOP = Command("stop")
+_HANDOVER = Command("handover")  # stop and send the final snapshot (a faster loop takes over)
 _RESET_STATS = Command("reset_stats")
+INTERPRETED_RATE = 250.0  # [Hz] loop rate while the kernels run interpreted (~1–3 ms/step)
+MAX_RESTARTS = 3
 
 
 def _child_main(
@@ -49,31 +67,81 @@ def _child_main(
     out: Any,
     realtime: bool,
     snapshot_every: int,
+    parent_pid: int,
 ) -> None:
+    """The loop process: build the loop, report ready, wait for ``go``, run, report."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C reaches the whole group:
+    signal.signal(signal.SIGHUP, signal.SIG_IGN)  # the parent decides, and stops us
+    logging.basicConfig(level=logging.INFO, format="%(levelname)s %(name)s: %(message)s")
     if realtime:  # first: the queue's feeder thread, started below, inherits the class
         try_realtime_priority()
+    from space_teleop.planner.planner import warm_up
+
     urdf_path, ee_frame, package_dirs = spec
     robot = from_urdf(Path(urdf_path), ee_frame, package_dirs=[Path(d) for d in package_dirs])
-    warm_up()  # load the compiled kernels now: "ready" means the first tick runs at speed
+    if loop_kwargs.get("planner_factory") is None:
+        warm_up()  # compile or load the kernels now: the first tick runs at speed
     loop = ControlLoop(robot, **loop_kwargs)
-    out.put(("snapshot", loop.snapshot))
-    out.put(("stats", loop.stats()))
-    state = {"ticks": 0, "last_stats": time.perf_counter()}
+    out.put(("ready", loop.snapshot))
+    state = {"ticks": 0, "last_stats": time.perf_counter(), "why": ""}
 
-    def hook() -> None:
-        while commands.poll():
-            command = commands.recv()
-            if command == _STOP:
-                loop.request_stop()
-                return
+    def parent_gone(why: str) -> None:
+        state["why"] = why
+        out.cancel_join_thread()  # nobody reads any more: never block the exit on it
+        loop.request_stop()
+
+    def handle(command: Any) -> None:
+        if command == _STOP:
+            loop.request_stop()
+        elif command == _HANDOVER:
+            state["why"] = "handover"
+            loop.request_stop()
+        elif command == _RESET_STATS:
+            loop.reset_stats()
+        else:
             try:
-                if command == _RESET_STATS:
-                    loop.reset_stats()
-                else:
-                    loop.submit(command)  # validated in the parent
+                loop.submit(command)  # validated in the parent
             except Exception as exc:  # report, go on
                 log.warning("command %s rejected in the loop process: %s", command.name, exc)
                 loop.post_notice("command", f"{type(exc).__name__}: {exc}")
+
+    # Before "go": commands are queued for the first tick; "go" may carry a snapshot.
+    while True:
+        if os.getppid() != parent_pid:
+            log.info("control loop process: the server went away before the start; exiting")
+            out.cancel_join_thread()
+            return
+        try:
+            if not commands.poll(0.05):
+                continue
+            command = commands.recv()
+        except (EOFError, OSError):
+            log.info("control loop process: the command pipe closed; exiting")
+            out.cancel_join_thread()
+            return
+        if command == _STOP:
+            out.put(("stopped", None))
+            return
+        if command.name == "go":
+            if command.args and command.args[0] is not None:
+                loop.restore(command.args[0])
+            break
+        handle(command)
+    out.put(("snapshot", loop.snapshot))
+    out.put(("stats", loop.stats()))
+
+    def hook() -> None:
+        if os.getppid() != parent_pid:  # re-parented: the server died
+            parent_gone("the server process went away")
+            return
+        try:
+            while commands.poll():
+                handle(commands.recv())
+                if loop._stop.is_set():
+                    return
+        except (EOFError, OSError):  # the server closed the pipe (or died)
+            parent_gone("the command pipe closed")
+            return
         state["ticks"] += 1
         if state["ticks"] % snapshot_every == 0:
             out.put(("snapshot", loop.snapshot))
@@ -83,8 +151,122 @@ def _child_main(
             out.put(("stats", loop.stats()))
 
     loop.run(hook, realtime=realtime)
+    why = state["why"]
+    if why and why != "handover":
+        log.warning("control loop process: %s; exiting", why)
+        return
     out.put(("stats", loop.stats()))
-    out.put(("stopped", None))
+    out.put(("final" if why == "handover" else "stopped", loop.snapshot))
+
+
+class _Child:
+    """One spawned loop process, its two channels and the thread reading its output."""
+
+    def __init__(self, owner: LoopProcess, compiled: bool, rate: float, realtime: bool) -> None:
+        self.owner = owner
+        self.compiled = compiled
+        self.rate = rate
+        self.ready = threading.Event()
+        self.final_event = threading.Event()
+        self.first_snapshot: Snapshot | None = None
+        self.final: Snapshot | None = None
+        self.stopping = False
+        self.started_at = time.monotonic()
+        receive, self.send = _CONTEXT.Pipe(duplex=False)
+        self.out = _CONTEXT.Queue()
+        robot = owner.robot
+        spec = (str(robot.urdf_path), robot.ee_frame, tuple(str(d) for d in robot.package_dirs))
+        kwargs = dict(owner._kwargs, rate=rate)
+        snapshot_every = max(1, round(rate / owner.snapshot_rate))
+        self.process = _CONTEXT.Process(
+            target=_child_main,
+            args=(spec, kwargs, receive, self.out, realtime, snapshot_every, os.getpid()),
+            name="space-teleop-loop" if compiled else "space-teleop-loop-interpreted",
+            daemon=True,
+        )
+        with _ENV_LOCK:
+            old = os.environ.get("NUMBA_DISABLE_JIT")
+            if not compiled:
+                os.environ["NUMBA_DISABLE_JIT"] = "1"
+            try:
+                self.process.start()
+            finally:
+                if old is None:
+                    os.environ.pop("NUMBA_DISABLE_JIT", None)
+                else:
+                    os.environ["NUMBA_DISABLE_JIT"] = old
+        receive.close()
+        self.reader = threading.Thread(target=self._read, name="loop-reader", daemon=True)
+        self.reader.start()
+
+    @property
+    def alive(self) -> bool:
+        return self.process.is_alive()
+
+    def _read(self) -> None:
+        while True:
+            try:
+                kind, value = self.out.get(timeout=0.5)
+            except queue.Empty:
+                if not self.process.is_alive():
+                    return
+                continue
+            except (EOFError, OSError, ValueError):
+                return
+            if kind == "ready":
+                self.first_snapshot = value
+                self.ready.set()
+            elif kind == "snapshot":
+                if self.owner._active is self:
+                    self.owner._snapshot = value
+            elif kind == "stats":
+                if self.owner._active is self:
+                    self.owner._stats = value
+            elif kind == "final":
+                self.final = value
+                self.final_event.set()
+                return
+            elif kind == "stopped":
+                return
+
+    def send_command(self, command: Command) -> None:
+        try:
+            self.send.send(command)
+        except (OSError, ValueError):  # the child is gone: the supervisor handles it
+            log.debug("command to a dead loop process dropped")
+
+    def stop(self, timeout: float = 1.5) -> None:
+        """Ask the child to stop; terminate, then kill it if it does not (≤ timeout + 1 s)."""
+        self.stopping = True
+        self.send_command(_STOP)
+        self.process.join(timeout)
+        if self.process.is_alive():
+            self.process.terminate()
+            self.process.join(0.5)
+        if self.process.is_alive():
+            self.process.kill()
+            self.process.join(0.5)
+        self.close()
+
+    def close(self) -> None:
+        self.reader.join(1.0)
+        with contextlib.suppress(OSError):
+            self.send.close()
+        self.out.close()
+        self.out.cancel_join_thread()
+
+
+def describe_exit(code: int | None) -> str:
+    """``exit code 3`` or ``killed by signal 9 (SIGKILL)``."""
+    if code is None:
+        return "still running"
+    if code < 0:
+        try:
+            name = signal.Signals(-code).name
+        except ValueError:
+            name = "unknown"
+        return f"killed by signal {-code} ({name})"
+    return f"exit code {code}"
 
 
 class LoopProcess(LoopCommands):
@@ -98,23 +280,36 @@ class LoopProcess(LoopCommands):
         settings: PlannerSettings | None = None,
         planner_factory: PlannerFactory | None = None,
         snapshot_rate: float = 120.0,
+        fast_start: bool = False,
+        interpreted_rate: float = INTERPRETED_RATE,
+        max_restarts: int = MAX_RESTARTS,
         **loop_kwargs: Any,
     ) -> None:
         self.robot = robot
         self.rate = check_rate(rate)
         self.dt = 1.0 / self.rate
+        self.snapshot_rate = float(snapshot_rate)
         self._kwargs = dict(
             loop_kwargs, rate=rate, settings=settings, planner_factory=planner_factory
         )
-        self._snapshot_every = max(1, round(self.rate / snapshot_rate))
+        # Interpreted first only for the real planner (a test's stand-in has no kernels).
+        self.fast_start = bool(fast_start) and planner_factory is None
+        self.interpreted_rate = min(check_rate(interpreted_rate), self.rate)
+        self.max_restarts = int(max_restarts)
+        self.restarts = 0
+        self.failed: str | None = None  # why the supervisor gave up (None: all well)
+        self.event: Notice | None = None  # the latest thing every browser must be told
+        self._event_seq = 0
         self._snapshot: Snapshot | None = None  # the child's first one arrives at start()
         self._stats: LoopStats = idle_stats(self.rate)
-        self._process: Any = None
-        self._send: Any = None
-        self._out: Any = None
-        self._reader: threading.Thread | None = None
-        self._send_lock = threading.Lock()
-        self._ready = threading.Event()
+        self._active: _Child | None = None
+        self._standby: _Child | None = None  # compiling the kernels (fast start)
+        self._compile_started: float | None = None  # [s, time.monotonic]
+        self._compile_done: float | None = None  # seconds it took, once switched
+        self._realtime = False
+        self._send_lock = threading.RLock()
+        self._closing = threading.Event()
+        self._supervisor: threading.Thread | None = None
 
     # --- reading ----------------------------------------------------------------------
     @property
@@ -128,14 +323,39 @@ class LoopProcess(LoopCommands):
 
     @property
     def running(self) -> bool:
-        return self._process is not None and self._process.is_alive()
+        active = self._active
+        return active is not None and active.alive
+
+    @property
+    def compiled(self) -> bool:
+        """True when the running loop uses the compiled kernels."""
+        active = self._active
+        return active is not None and active.compiled
+
+    def planner_status(self) -> str:
+        """One line for the panel: the planner path in use (and compiling progress)."""
+        active = self._active
+        if active is None:
+            return "control loop not running"
+        if active.compiled:
+            if self._compile_done is not None:
+                return f"compiled planner (ready after {self._compile_done:.0f} s)"
+            return "compiled planner"
+        if self._standby is not None and self._compile_started is not None:
+            seconds = time.monotonic() - self._compile_started
+            return (
+                f"compiling the fast planner … {seconds:.0f} s · meanwhile the interpreted "
+                f"planner runs the loop at {active.rate:.0f} Hz"
+            )
+        return f"interpreted planner at {active.rate:.0f} Hz (the compiled one did not start)"
 
     # --- commands: validated by LoopCommands, then sent -------------------------------
     def submit(self, command: Command) -> None:
-        if self._send is None:
-            raise LoopError("the loop process is not running")
-        with self._send_lock:
-            self._send.send(command)
+        with self._send_lock:  # held during a handover: the command reaches the new child
+            active = self._active
+            if active is None:
+                raise LoopError("the loop process is not running")
+            active.send_command(command)
 
     def set_motion(self, motion: Motion | None) -> None:
         if motion is not None:
@@ -147,70 +367,152 @@ class LoopProcess(LoopCommands):
 
     # --- process ----------------------------------------------------------------------
     def start(self, realtime: bool = False, timeout: float = 60.0) -> None:
-        if self.running:
+        if self._active is not None:
             return
-        receive, self._send = _CONTEXT.Pipe(duplex=False)
-        self._out = _CONTEXT.Queue()
-        robot = self.robot
-        spec = (str(robot.urdf_path), robot.ee_frame, tuple(str(d) for d in robot.package_dirs))
-        self._process = _CONTEXT.Process(
-            target=_child_main,
-            args=(spec, self._kwargs, receive, self._out, realtime, self._snapshot_every),
-            name="space-teleop-loop",
-            daemon=True,
-        )
-        self._process.start()
-        receive.close()
-        self._reader = threading.Thread(target=self._read, name="loop-reader", daemon=True)
-        self._reader.start()
+        self._realtime = realtime
+        self._closing.clear()
         deadline = time.monotonic() + timeout
-        while not self._ready.wait(0.05):
-            if not self._process.is_alive():
-                code = self._process.exitcode
-                self.stop()
+        if self.fast_start:
+            self._compile_started = time.monotonic()
+            self._standby = _Child(self, True, self.rate, realtime)
+            first = _Child(self, False, self.interpreted_rate, realtime)
+        else:
+            first = _Child(self, True, self.rate, realtime)
+        while True:
+            standby = self._standby
+            if standby is not None and standby.ready.is_set():  # warm cache: compiled wins
+                first.stop()
+                self._standby = None
+                self._compile_done = time.monotonic() - (self._compile_started or 0.0)
+                first = standby
+            if first.ready.is_set():
+                break
+            if not first.alive:
+                code = first.process.exitcode
+                first.close()
+                self._stop_standby()
                 raise LoopError(
-                    f"the loop process exited at start (code {code}); a script that starts "
-                    "the sandbox needs an `if __name__ == '__main__':` guard (spawned child)"
+                    f"the loop process exited at start ({describe_exit(code)}); a script that "
+                    "starts the sandbox needs an `if __name__ == '__main__':` guard"
                 )
             if time.monotonic() > deadline:
-                self.stop()
+                first.stop()
+                self._stop_standby()
                 raise LoopError(f"the loop process did not start within {timeout:.0f} s")
+            time.sleep(0.02)
+        self._snapshot = first.first_snapshot
+        self._stats = idle_stats(first.rate)
+        self._active = first
+        first.send_command(Command("go", (None,)))
+        self._supervisor = threading.Thread(
+            target=self._supervise, name="loop-supervisor", daemon=True
+        )
+        self._supervisor.start()
 
-    def _read(self) -> None:
-        while True:
-            try:
-                kind, value = self._out.get(timeout=0.5)
-            except queue.Empty:
-                if self._process is None or not self._process.is_alive():
-                    return
+    def _tell(self, text: str) -> None:
+        """Record something every browser must be told (shown by the GUI)."""
+        self._event_seq += 1
+        self.event = Notice(self._event_seq, "loop", text, 0)
+
+    def _supervise(self) -> None:
+        while not self._closing.wait(0.05):
+            active = self._active
+            if active is not None and not active.alive and not active.stopping:
+                self._on_death(active)
                 continue
-            except (EOFError, OSError):
-                return
-            if kind == "snapshot":
-                self._snapshot = value
-                self._ready.set()
-            elif kind == "stats":
-                self._stats = value
-            elif kind == "stopped":
-                return
+            standby = self._standby
+            if standby is None:
+                continue
+            if standby.ready.is_set():
+                self._hand_over(standby)
+            elif not standby.alive:
+                self._standby = None
+                log.error(
+                    "the compiling loop process exited (%s); the interpreted planner "
+                    "goes on at %.0f Hz",
+                    describe_exit(standby.process.exitcode),
+                    active.rate if active is not None else 0.0,
+                )
+                standby.close()
 
-    def stop(self, timeout: float = 5.0) -> None:
-        process, self._process = self._process, None
-        if process is None:
+    def _hand_over(self, standby: _Child) -> None:
+        """The compiled child takes over from the interpreted one's last snapshot."""
+        with self._send_lock:
+            old = self._active
+            snap = self._snapshot
+            if old is not None and old.alive:
+                old.stopping = True
+                old.send_command(_HANDOVER)
+                if old.final_event.wait(2.0) and old.final is not None:
+                    snap = old.final
+            self._standby = None
+            self._stats = idle_stats(standby.rate)
+            self._active = standby
+            standby.send_command(Command("go", (snap,)))
+        self._compile_done = time.monotonic() - (self._compile_started or 0.0)
+        log.info(
+            "compiled planner active after %.1f s; loop at %.0f Hz",
+            self._compile_done,
+            standby.rate,
+        )
+        if old is not None:
+            old.stop(timeout=1.0)
+
+    def _on_death(self, dead: _Child) -> None:
+        why = describe_exit(dead.process.exitcode)
+        dead.close()
+        if self.restarts >= self.max_restarts:
+            self.failed = f"the control loop process died ({why}) after {self.restarts} restarts"
+            log.error("%s; giving up", self.failed)
+            self._tell(f"⚠ {self.failed}: the server stops")
+            self._active = None
+            self._closing.set()
             return
-        try:
-            with self._send_lock:
-                self._send.send(_STOP)
-        except (OSError, BrokenPipeError):
-            pass
-        process.join(timeout)
-        if process.is_alive():
-            process.terminate()
-            process.join(1.0)
-        if self._reader is not None:
-            self._reader.join(2.0)
-            self._reader = None
-        self._send.close()
-        self._send = None
-        self._out.close()
-        self._out.join_thread()
+        self.restarts += 1
+        log.error(
+            "the control loop process died (%s); restarting it from the last state (%d/%d)",
+            why,
+            self.restarts,
+            self.max_restarts,
+        )
+        self._tell(f"⚠ the control loop died ({why}); restarting it from the last state")
+        compiled = dead.compiled or self._standby is None
+        rate = self.rate if compiled else self.interpreted_rate
+        child = _Child(self, compiled, rate, self._realtime)
+        while not child.ready.wait(0.05):
+            if self._closing.is_set() or not child.alive:
+                break
+        if self._closing.is_set():
+            child.stop()
+            return
+        with self._send_lock:
+            self._active = child
+            self._stats = idle_stats(child.rate)
+            child.send_command(Command("go", (self._snapshot,)))
+        if child.alive:
+            log.info(
+                "control loop process restarted (%s)", "compiled" if compiled else "interpreted"
+            )
+            self._tell("the control loop was restarted from the last state")
+
+    def _stop_standby(self) -> None:
+        standby, self._standby = self._standby, None
+        if standby is not None:
+            standby.stop(timeout=0.5)
+
+    def stop(self, timeout: float = 1.5) -> None:
+        """Stop every child (the loop and a compiling one) within about ``timeout`` s."""
+        self._closing.set()
+        supervisor, self._supervisor = self._supervisor, None
+        if supervisor is not None and supervisor is not threading.current_thread():
+            supervisor.join(timeout + 2.0)
+        standby, self._standby = self._standby, None
+        with self._send_lock:
+            active, self._active = self._active, None
+        for child in (standby, active):
+            if child is not None:
+                child.stopping = True
+                child.send_command(_STOP)
+        for child in (active, standby):
+            if child is not None:
+                child.stop(timeout)

@@ -3,7 +3,8 @@
 :func:`run_fixed_rate` calls ``tick(now)`` at ``t0 + k·period`` on
 ``time.perf_counter`` (no drift). If a tick starts more than ``max_lag_periods`` late
 it counts an overrun, logs a warning at most once per second and skips the missed
-deadlines instead of spinning to catch up.
+deadlines instead of spinning to catch up. A failing tick is logged once (with its
+traceback), its repeats counted in one line every 5 s.
 """
 
 from __future__ import annotations
@@ -14,9 +15,11 @@ import threading
 import time
 from collections.abc import Callable
 
+from ..ratelog import ThrottledLog
 from .statistics import TickStatistics
 
 log = logging.getLogger(__name__)
+_tick_failures = ThrottledLog(log, interval=5.0)
 
 
 def run_fixed_rate(
@@ -54,8 +57,11 @@ def run_fixed_rate(
                 )
         try:
             tick(now)
-        except Exception:  # never let the loop die silently
-            log.exception("control loop tick failed")
+        except Exception as exc:  # never let the loop die silently; repeats are counted
+            first = _tick_failures.total.get(type(exc).__name__, 0) == 0
+            _tick_failures.error(
+                type(exc).__name__, "control loop tick failed: %s", exc, exc_info=first
+            )
             stats.errors += 1
         k += 1
 

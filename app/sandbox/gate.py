@@ -20,7 +20,8 @@ import viser
 
 from space_teleop.planner.errors import InvalidTarget, SpaceTeleopError
 
-from ..loop.messages import Snapshot
+from ..loop.messages import Notice, Snapshot
+from ..ratelog import snippet
 from .roles import Roles
 from .viser_internals import restore_value
 
@@ -36,6 +37,7 @@ class ClientGate:
         self.last_message = ""  # shown in the status panel
         self.last_client: Any = None  # the client whose command the loop applies next
         self.notice_seen = 0  # seq of the last loop notice shown
+        self.event_seen = 0  # seq of the last loop-process event shown
         self.notice_shown_at = -np.inf  # [s, time.monotonic]
         self.notifications: collections.deque[tuple[int | None, str, str]] = collections.deque(
             maxlen=50
@@ -81,7 +83,7 @@ class ClientGate:
         try:
             fn(*args, **kwargs)
         except SpaceTeleopError as exc:
-            self.last_message = f"rejected: {exc}"
+            self.last_message = f"rejected: {snippet(str(exc), 200)}"
             self.notify(event, "Rejected", str(exc))
             return False
         client = getattr(event, "client", None)
@@ -107,6 +109,7 @@ class ClientGate:
         """A red notification in ``client``'s browser (``None``: nobody to tell)."""
         if client is None:
             return
+        body = snippet(body, 300)  # nothing from a client comes back whole
         self.notifications.append((client.client_id, title, body))
         try:
             client.add_notification(title, body, auto_close_seconds=5.0, color="red")
@@ -116,6 +119,15 @@ class ClientGate:
     def forget_client(self, client_id: int) -> None:
         if self.last_client is not None and self.last_client.client_id == client_id:
             self.last_client = None
+
+    def show_loop_event(self, event: Notice | None) -> None:
+        """Tell every client about a new loop-process event (it died, was restarted)."""
+        if event is None or event.seq <= self.event_seen:
+            return
+        self.event_seen = event.seq
+        self.last_message = event.text
+        for client in dict(self.server.get_clients()).values():
+            self.notify_client(client, "Control loop", event.text)
 
     def show_notice(self, snap: Snapshot, now: float) -> None:
         """Tell the user about a new loop notice: a command rejected in the loop or a

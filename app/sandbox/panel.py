@@ -99,6 +99,20 @@ class SandboxGui:
         server.on_client_connect(self._on_connect)
         server.on_client_disconnect(self._on_disconnect)
 
+    def show_stopped(self) -> bool:
+        """Replace the status by "Server stopped" in every page (before the server
+        goes); True if it was sent."""
+        try:
+            self.status.content = (
+                "## ⏹ Server stopped\n\nThe control loop and the server are not running; "
+                "the robot is not controlled. Reload this page once the server runs again."
+            )
+            self.server.flush()
+        except Exception as exc:  # the server is already going away
+            log.debug("could not show the stop: %r", exc)
+            return False
+        return True
+
     @property
     def notifications(self):
         """(client id, title, body) of the latest notifications sent."""

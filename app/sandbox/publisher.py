@@ -4,6 +4,11 @@
 queued, when publishing is slow). Every frame poses the robot; plots, trail and the
 constraint markers refresh at 10 Hz, the panel's text at 4 Hz. Everything shown comes
 from the snapshot (the planner's :class:`StepResult`): nothing is recomputed here.
+
+Only the publisher thread touches the plot history and the trail: another thread
+asks for them to be cleared (:meth:`Publisher.clear_history`) and the next frame does
+it; a snapshot whose time runs backwards (a reset) clears them too, so the plots
+are always time-consistent.
 """
 
 from __future__ import annotations
@@ -18,12 +23,14 @@ import numpy as np
 
 from ..loop.messages import Snapshot
 from ..loop.statistics import LoopStats
+from ..ratelog import ThrottledLog, snippet
 from .gate import rpy_deg
 
 if TYPE_CHECKING:
     from .panel import SandboxGui
 
 log = logging.getLogger(__name__)
+_failures = ThrottledLog(log, interval=5.0)
 
 PLOT_SECONDS = 10.0  # [s] of history in the live plots
 NOTICE_SECONDS = 10.0  # [s] a loop notice stays in the status panel
@@ -45,8 +52,10 @@ class Publisher:
         self._trail: collections.deque[np.ndarray] = collections.deque(maxlen=TRAIL_POINTS)
         self._last_slow = 0.0
         self._last_plot = 0.0
+        self._clear = threading.Event()  # set by any thread, served by the publisher's
         self._thread: threading.Thread | None = None
         self._stop = threading.Event()
+        self.errors = 0  # frames that failed (logged once, then counted)
 
     # ------------------------------------------------------------------ thread
 
@@ -69,8 +78,9 @@ class Publisher:
             k += 1
             try:
                 self.publish()
-            except Exception:  # keep publishing; a client may have left mid-update
-                log.exception("publishing failed")
+            except Exception as exc:  # keep publishing; a client may have left mid-update
+                self.errors += 1
+                _failures.error(type(exc).__name__, "publishing failed: %r", exc)
             now = time.perf_counter()
             deadline = t0 + k * period
             if deadline < now:  # publishing is slow: skip frames, never queue them
@@ -81,9 +91,8 @@ class Publisher:
     # ------------------------------------------------------------------ frames
 
     def clear_history(self) -> None:
-        """Forget the plotted history and the trail (after a reset)."""
-        self._trail.clear()
-        self._history.clear()
+        """Forget the plotted history and the trail at the next frame (any thread)."""
+        self._clear.set()
 
     def publish(self) -> None:
         """Refresh the scene and panel from the loop's latest snapshot."""
@@ -91,6 +100,10 @@ class Publisher:
         snap = self.loop.snapshot
         now = time.monotonic()
         self.count += 1
+        if self._clear.is_set() or (self._history and snap.t < self._history[-1][0]):
+            self._clear.clear()
+            self._trail.clear()
+            self._history.clear()
         with gui.server.atomic():
             gui.scene.update(snap, gui.shown)
         if snap.result is not None:
@@ -101,6 +114,7 @@ class Publisher:
             gui.scene.draw_trail(np.array(self._trail))
             self._publish_constraints(snap)
         gui.gate.show_notice(snap, now)
+        gui.gate.show_loop_event(getattr(self.loop, "event", None))
         if now - self._last_slow >= 0.25:
             self._last_slow = now
             self._publish_panel(snap, now)
@@ -159,6 +173,9 @@ class Publisher:
         notice_fresh = now - gui.gate.notice_shown_at < NOTICE_SECONDS
         running = getattr(self.loop, "running", True)
         status = status_text(snap, stats, running, notice_fresh, gui.gate.last_message)
+        planner_status = getattr(self.loop, "planner_status", None)
+        if planner_status is not None:
+            status += "\n\n" + planner_status()
         shown.set("status", gui.status, "content", status)
 
         # Numeric target fields follow the targets unless the user just typed in them.
@@ -220,7 +237,7 @@ def status_text(
     if snap.notice is not None and notice_fresh:
         lines.append(f"⚠ {snap.notice.text}")
     if message:
-        lines.append(message)
+        lines.append(snippet(message, 200))
     return "\n\n".join(lines)
 
 

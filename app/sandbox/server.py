@@ -10,8 +10,10 @@ from __future__ import annotations
 
 import argparse
 import logging
+import signal
 import sys
 import time
+from types import FrameType
 
 import viser
 
@@ -24,7 +26,7 @@ from ..loop.process import LoopProcess
 from ..loop.robot import PlannerFactory
 from ..loop.validation import solver_names
 from ..options import add_algorithm_option, add_rate_option, add_robot_options, load_robot
-from ..warmup import prepare_kernels
+from .inbound import InboundGate
 from .net import check_port_free
 from .panel import SandboxGui
 from .roles import Roles
@@ -35,6 +37,12 @@ log = logging.getLogger(__name__)
 DEFAULT_HOST = "127.0.0.1"
 DEFAULT_PORT = 8080
 SWITCH_INTERVAL = 0.0005  # [s] GIL hand-over interval: keeps the loop thread's wake-up prompt
+STOPPED_GRACE = 0.15  # [s] for the "Server stopped" status to reach the browsers
+EXIT_LOOP_FAILED = 3  # exit status when the control loop died more often than allowed
+
+
+class ServerStop(Exception):
+    """Raised in the main thread by SIGTERM / SIGHUP: stop like Ctrl-C."""
 
 
 def refuse_share_requests(server: viser.ViserServer) -> None:
@@ -69,6 +77,7 @@ class Sandbox:
         switch_interval: float | None = SWITCH_INTERVAL,
         realtime: bool = True,
         isolate: bool = True,
+        fast_start: bool = False,
         verbose: bool = False,
     ) -> None:
         if not (0 < publish_rate <= 120):
@@ -86,15 +95,23 @@ class Sandbox:
         names = solver_names()
         if names and algorithm not in names:
             raise AppError(f"unknown algorithm '{algorithm}' (known: {', '.join(names)})")
-        loop_class = LoopProcess if isolate else ControlLoop
-        self.loop: ControlLoop | LoopProcess = loop_class(
-            self.robot,
-            rate=rate,
-            settings=PlannerSettings(solver=algorithm),
-            planner_factory=planner_factory,
-        )
+        settings = PlannerSettings(solver=algorithm)
+        self.loop: ControlLoop | LoopProcess
+        if isolate:
+            self.loop = LoopProcess(
+                self.robot,
+                rate=rate,
+                settings=settings,
+                planner_factory=planner_factory,
+                fast_start=fast_start,
+            )
+        else:
+            self.loop = ControlLoop(
+                self.robot, rate=rate, settings=settings, planner_factory=planner_factory
+            )
         self.server: viser.ViserServer | None = None
         self.gui: SandboxGui | None = None
+        self.inbound: InboundGate | None = None
         self.roles = Roles(view_only)
         self._old_switch_interval: float | None = None
 
@@ -123,6 +140,7 @@ class Sandbox:
         refuse_share_requests(server)
         try:
             self.gui = SandboxGui(server, self.loop, self.robot, self.roles, self.publish_rate)
+            self.inbound = InboundGate.install(server, self.gui)
         except Exception:
             server.stop()
             self.server = None
@@ -135,9 +153,12 @@ class Sandbox:
         return self
 
     def stop(self) -> None:
-        """Stop the loop, the publisher and the server (frees the port)."""
+        """Stop the publisher, tell the browsers, stop the loop and the server (frees the
+        port)."""
         if self.gui is not None:
             self.gui.publisher.stop()
+            if self.server is not None and self.gui.show_stopped():
+                time.sleep(STOPPED_GRACE)
         self.loop.stop()
         if self.server is not None:
             self.server.stop()
@@ -173,7 +194,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
 
 
+def _raise_stop(signum: int, frame: FrameType | None) -> None:
+    raise ServerStop(signal.Signals(signum).name)
+
+
 def run(args: argparse.Namespace) -> int:
+    """``space-teleop serve``: serve until Ctrl-C, SIGTERM or SIGHUP (one line, exit 0), or
+    until the control loop died more often than allowed (exit 3)."""
     logging.basicConfig(level=logging.INFO, format="%(levelname)s %(name)s: %(message)s")
     if args.host in ("0.0.0.0", "::", ""):
         print(
@@ -189,23 +216,45 @@ def run(args: argparse.Namespace) -> int:
         publish_rate=args.publish_rate,
         algorithm=args.algorithm,
         view_only=args.view_only,
+        fast_start=True,
         verbose=False,
     )
-    prepare_kernels()
+    for signum in (signal.SIGTERM, signal.SIGHUP):
+        signal.signal(signum, _raise_stop)
+    reason, status = "Ctrl-C", 0
+    t_stop = time.monotonic()
     try:
-        sandbox.start()
-    except BaseException:  # e.g. Ctrl-C while starting: free the port before leaving
-        sandbox.stop()
-        raise
-    mode = "view-only (first client drives)" if args.view_only else "all clients drive"
-    print(
-        f"space-teleop: sandbox on {sandbox.url} · {args.rate:g} Hz loop · {mode} · Ctrl-C to stop"
-    )
-    try:
+        try:
+            sandbox.start()
+        except BaseException:  # e.g. Ctrl-C while starting: free the port before leaving
+            sandbox.stop()
+            raise
+        mode = "view-only (first client drives)" if args.view_only else "all clients drive"
+        loop = sandbox.loop
+        planner = loop.planner_status() if isinstance(loop, LoopProcess) else ""
+        print(
+            f"space-teleop: sandbox on {sandbox.url} · {args.rate:g} Hz loop · {mode} · "
+            f"{planner} · Ctrl-C to stop",
+            flush=True,
+        )
         while True:
-            time.sleep(1.0)
+            time.sleep(0.2)
+            failed = getattr(sandbox.loop, "failed", None)
+            if failed:
+                reason, status = failed, EXIT_LOOP_FAILED
+                break
     except KeyboardInterrupt:
         pass
+    except ServerStop as stop:
+        reason = str(stop)
     finally:
+        for signum in (signal.SIGTERM, signal.SIGHUP):
+            signal.signal(signum, signal.SIG_IGN)  # a second signal must not cut the stop
+        t_stop = time.monotonic()
         sandbox.stop()
-    return 0
+    print(
+        f"space-teleop: stopped ({reason}) in {time.monotonic() - t_stop:.1f} s",
+        file=sys.stderr,
+        flush=True,
+    )
+    return status

@@ -1,12 +1,18 @@
 """Every use of viser's private internals, in one place (pinned: ``viser>=1.1.1,<1.2``).
 
-The sandbox needs three things viser has no public API for:
+The sandbox needs five things viser has no public API for:
 
 - putting a valid value back into a GUI handle whose stored value a client corrupted
   (:func:`restore_value`: the handle's ``_impl.value``);
 - refusing the clients' "share URL" requests, which would open a public tunnel
   (:func:`remove_share_url_handlers`: ``viser._messages`` and the server's
   ``_websock_server`` handlers);
+- a gate in front of every client message (:func:`connection_of`: each client's
+  websocket, to filter its frames before viser decodes them, and to lower its frame
+  size limit; the input handles by uuid, ``_gui_input_handle_from_uuid``);
+- re-sending a GUI value or a gizmo pose to every client after a refused message
+  (:func:`resend_value`, :func:`resend_pose`: ``gui_api._websock_interface``,
+  ``api._queue_scene_message``);
 - posing a :class:`~viser.extras.ViserUrdf` by writing its joint frames directly
   instead of ``update_cfg`` (:func:`urdf_joint_frames`: ``_joint_map_values``,
   ``_joint_frames``, ``_urdf``), which costs the control loop far less time.
@@ -32,17 +38,63 @@ PRIVATE_NAMES = {
     "viser": ("_messages",),
     "viser._messages": ("ShareUrlRequest", "ShareUrlDisconnect"),
     "ViserServer": ("_websock_server",),
-    "WebsockServer": ("unregister_handler",),
+    "WebsockServer": ("unregister_handler", "on_client_connect", "_live_connections"),
+    "GuiApi": ("_gui_input_handle_from_uuid",),
     "GuiInputHandle": ("_impl",),
-    "_GuiHandleState": ("value",),
+    "_GuiHandleState": ("value", "uuid", "gui_api"),
+    "TransformControlsHandle": ("_impl",),
+    "_TransformControlsState": ("api", "name", "position", "wxyz"),
     "ViserUrdf": ("_joint_map_values", "_joint_frames", "_urdf"),
 }
 
 
 def restore_value(handle: Any, value: Any) -> None:
-    """Put ``value`` back into a GUI handle whose stored value a client corrupted."""
+    """Put ``value`` back into a GUI handle whose stored value a client corrupted, and
+    send it to every browser (viser's setter sends nothing for an unchanged value)."""
     handle._impl.value = value  # viser already replaced it: its setter would fail
-    handle.value = value  # and send the valid value back to the browsers
+    resend_value(handle)
+
+
+def resend_value(handle: Any) -> None:
+    """Send a GUI input's current value to every client (after a refused update)."""
+    from viser._messages import GuiUpdateMessage
+
+    impl = handle._impl
+    impl.gui_api._websock_interface.queue_message(
+        GuiUpdateMessage(impl.uuid, {"value": impl.value})
+    )
+
+
+def resend_pose(handle: Any) -> None:
+    """Send a gizmo's current pose to every client (after a refused update)."""
+    from viser._messages import SetOrientationMessage, SetPositionMessage
+
+    impl = handle._impl
+    queue = impl.api._queue_scene_message
+    queue(SetPositionMessage(impl.name, tuple(float(v) for v in impl.position)))
+    queue(SetOrientationMessage(impl.name, tuple(float(v) for v in impl.wxyz)))
+
+
+def input_handle(server: viser.ViserServer, uuid: str) -> Any:
+    """The GUI input handle with ``uuid`` (None if there is none)."""
+    return server.gui._gui_input_handle_from_uuid.get(uuid)
+
+
+def handle_uuid(handle: Any) -> str:
+    return str(handle._impl.uuid)
+
+
+def on_websocket_open(server: viser.ViserServer, callback: Any) -> None:
+    """Call ``callback(client_id, connection)`` with each client's websockets
+    ``ServerConnection`` before viser reads its first message."""
+    websock = server._websock_server
+
+    def opened(conn: Any) -> None:
+        connection = websock._live_connections.get(conn.client_id)
+        if connection is not None:
+            callback(conn.client_id, connection)
+
+    websock.on_client_connect(opened)
 
 
 def remove_share_url_handlers(server: viser.ViserServer) -> None:
