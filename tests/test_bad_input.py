@@ -356,9 +356,9 @@ def _handle_labelled(sandbox, label: str):
 def test_browser_absurd_gain_is_refused_notified_and_reverted(sandbox, client, value):
     handle = sandbox.gui.gain_handles["ee_gain"]
     before = sandbox.loop.snapshot.settings.ee_gain
-    _gui_update(client, handle, value)
+    _gui_update(client, handle, value)  # refused by the inbound gate, before viser
     wait_until(
-        lambda: _notified(sandbox, client.client_id, "setting 'ee_gain' must be in"),
+        lambda: _notified(sandbox, client.client_id, "'K_e end-effector gain [1/s]'"),
         what="the rejection notification",
     )
     wait_until(lambda: handle.value == before, what="the slider back at the valid value")
@@ -384,15 +384,15 @@ def test_browser_nan_target_fields_are_refused(sandbox, client):
     gui = sandbox.gui
     before = sandbox.loop.snapshot.targets.copy()
     _gui_update(client, gui.ee_position, (math.nan, 0.0, 0.0))
-    wait_until(lambda: _notified(sandbox, client.client_id, "'p_world_ee' position must be"))
+    wait_until(lambda: _notified(sandbox, client.client_id, "'Position [m]' must be finite"))
     _gui_update(client, gui.base_rpy, (0.0, math.inf, 0.0))
-    wait_until(lambda: _notified(sandbox, client.client_id, "roll, pitch, yaw must be"))
+    wait_until(lambda: _notified(sandbox, client.client_id, "'Attitude rpy [°]' must be finite"))
     _gui_update(client, gui.obstacle_radius, -3.0)
-    wait_until(lambda: _notified(sandbox, client.client_id, "obstacle radius must be"))
+    wait_until(lambda: _notified(sandbox, client.client_id, "'Radius [m]': -3 is outside"))
     wait_until(lambda: gui.obstacle_radius.value == before.obstacle_radius)
     for p in [(math.nan, 0.0, 0.0), (1.0, math.inf, 2.0)]:
         client.drag("/targets/ee", [p])
-    wait_until(lambda: _notified(sandbox, client.client_id, "ee gizmo position must be"))
+    wait_until(lambda: _notified(sandbox, client.client_id, "'/targets/ee' position must be"))
     client.send(_messages.TransformControlsDragStartMessage(name="/targets/base_attitude"))
     client.send(
         _messages.TransformControlsUpdateMessage(
@@ -414,16 +414,17 @@ def test_browser_unknown_choices_are_refused(sandbox, client):
     gui = sandbox.gui
     solver = sandbox.loop.snapshot.settings.solver
     _gui_update(client, gui.algorithm, "no-such-solver")
-    wait_until(lambda: _notified(sandbox, client.client_id, "unknown solver 'no-such-solver'"))
-    wait_until(lambda: gui.algorithm.value == solver, what="the dropdown reverted")
+    wait_until(lambda: _notified(sandbox, client.client_id, "no-such-solver is not one of its"))
+    wait_until(lambda: gui.algorithm.value == solver, what="the dropdown unchanged")
     _gui_update(client, gui.ghost_solver, "../../etc/passwd")
-    wait_until(lambda: _notified(sandbox, client.client_id, "unknown solver '../../etc/passwd'"))
+    wait_until(lambda: _notified(sandbox, client.client_id, "../../etc/passwd is not one of"))
     run = _handle_labelled(sandbox, "Run")
     _gui_update(client, run, "Explode")
-    wait_until(lambda: _notified(sandbox, client.client_id, "unknown action 'Explode'"))
+    wait_until(lambda: _notified(sandbox, client.client_id, "'Run': Explode is not one of"))
+    preset = gui.preset.value
     _gui_update(client, gui.preset, "no such preset")
-    _gui_update(client, _handle_labelled(sandbox, "Preset"), "Start")
-    wait_until(lambda: _notified(sandbox, client.client_id, "unknown preset 'no such preset'"))
+    wait_until(lambda: _notified(sandbox, client.client_id, "'Motion': no such preset is not"))
+    assert gui.preset.value == preset  # the gate refused it before viser stored it
     assert sandbox.loop.snapshot.settings.solver == solver
     assert sandbox.loop.snapshot.ghost is None
 
@@ -433,8 +434,8 @@ def test_browser_reversed_and_out_of_urdf_ranges_are_refused(sandbox, client):
     lower, upper = sandbox.loop.snapshot.lower.copy(), sandbox.loop.snapshot.upper.copy()
     _gui_update(client, slider, (50.0, -50.0))
     wait_until(lambda: _notified(sandbox, client.client_id, "lower 0.8727 > upper -0.8727"))
-    _gui_update(client, slider, (-400.0, 10.0))
-    wait_until(lambda: _notified(sandbox, client.client_id, "outside the URDF limits"))
+    _gui_update(client, slider, (-400.0, 10.0))  # beyond the slider: refused by the gate
+    wait_until(lambda: _notified(sandbox, client.client_id, "-400 is outside"))
     wait_until(lambda: abs(slider.value[0] - np.degrees(lower[1])) < 1e-6, what="reverted")
     assert np.array_equal(sandbox.loop.snapshot.lower, lower)
     assert np.array_equal(sandbox.loop.snapshot.upper, upper)

@@ -13,7 +13,7 @@ uploading meshes or running callbacks in this process cannot hold it off.
 
 Lifecycle (issue 12):
 
-- the child ignores SIGINT/SIGHUP (the parent stops it) and exits by itself, with one
+- the child ignores SIGINT/SIGHUP/SIGTERM (the parent stops it) and exits by itself, with one
   log line, as soon as its parent dies or its command pipe closes;
 - a supervisor thread here notices a child that died, says why (exit code or
   signal), and starts a new one from the last snapshot, at most ``max_restarts``
@@ -70,8 +70,10 @@ def _child_main(
     parent_pid: int,
 ) -> None:
     """The loop process: build the loop, report ready, wait for ``go``, run, report."""
-    signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C reaches the whole group:
-    signal.signal(signal.SIGHUP, signal.SIG_IGN)  # the parent decides, and stops us
+    # Ctrl-C reaches the whole process group, a service manager may signal every
+    # process: the server decides and stops us (we also go when it is gone).
+    for signum in (signal.SIGINT, signal.SIGHUP, signal.SIGTERM):
+        signal.signal(signum, signal.SIG_IGN)
     logging.basicConfig(level=logging.INFO, format="%(levelname)s %(name)s: %(message)s")
     if realtime:  # first: the queue's feeder thread, started below, inherits the class
         try_realtime_priority()
@@ -150,13 +152,17 @@ def _child_main(
             state["last_stats"] = now
             out.put(("stats", loop.stats()))
 
-    loop.run(hook, realtime=realtime)
+    loop.run(hook, realtime=False)  # this thread has its class already (above)
     why = state["why"]
     if why and why != "handover":
         log.warning("control loop process: %s; exiting", why)
         return
     out.put(("stats", loop.stats()))
     out.put(("final" if why == "handover" else "stopped", loop.snapshot))
+    out.close()
+    out.join_thread()  # delivered; skip the interpreter's slow teardown (numba, pinocchio)
+    logging.shutdown()
+    os._exit(0)
 
 
 class _Child:
@@ -236,14 +242,13 @@ class _Child:
             log.debug("command to a dead loop process dropped")
 
     def stop(self, timeout: float = 1.5) -> None:
-        """Ask the child to stop; terminate, then kill it if it does not (≤ timeout + 1 s)."""
+        """Ask the child to stop; kill it if it does not (≤ timeout + 0.5 s)."""
         self.stopping = True
+        if not self.ready.is_set():  # still importing or compiling: nothing to keep
+            timeout = 0.0
         self.send_command(_STOP)
         self.process.join(timeout)
-        if self.process.is_alive():
-            self.process.terminate()
-            self.process.join(0.5)
-        if self.process.is_alive():
+        if self.process.is_alive():  # it ignores SIGTERM: the parent decides
             self.process.kill()
             self.process.join(0.5)
         self.close()
@@ -426,14 +431,32 @@ class LoopProcess(LoopCommands):
             if standby.ready.is_set():
                 self._hand_over(standby)
             elif not standby.alive:
-                self._standby = None
-                log.error(
-                    "the compiling loop process exited (%s); the interpreted planner "
-                    "goes on at %.0f Hz",
-                    describe_exit(standby.process.exitcode),
-                    active.rate if active is not None else 0.0,
-                )
-                standby.close()
+                self._on_standby_death(standby)
+
+    def _on_standby_death(self, standby: _Child) -> None:
+        """The compiling child died: start another (counted as a restart) or go on
+        interpreted."""
+        why = describe_exit(standby.process.exitcode)
+        standby.close()
+        active = self._active
+        rate = active.rate if active is not None else 0.0
+        if self.restarts >= self.max_restarts or self._closing.is_set():
+            self._standby = None
+            log.error(
+                "the compiling loop process died (%s); the interpreted planner goes on at %.0f Hz",
+                why,
+                rate,
+            )
+            self._tell(f"⚠ the fast planner could not be compiled ({why}); still interpreted")
+            return
+        self.restarts += 1
+        log.error(
+            "the compiling loop process died (%s); starting it again (%d/%d)",
+            why,
+            self.restarts,
+            self.max_restarts,
+        )
+        self._standby = _Child(self, True, self.rate, self._realtime)
 
     def _hand_over(self, standby: _Child) -> None:
         """The compiled child takes over from the interpreted one's last snapshot."""

@@ -57,7 +57,8 @@ CLIENT_BURST = 100.0  # [messages] bucket size
 READY_LIMIT = 256  # [messages] released but not yet read by viser, per client
 POSITION_LIMIT = 1e3  # [m] |coordinate| of a gizmo position or camera vector
 TEXT_LIMIT = 200  # [characters] of a string value
-NOTIFY_EVERY_S = 1.0  # [s] between two refusal notifications to one client
+NOTIFY_RATE = 1.0  # [notifications/s] of refusals to one client, after a burst of
+NOTIFY_BURST = 10.0
 GIZMO_FIELDS = {
     "TransformControlsUpdateMessage": {"type", "name", "wxyz", "position", "owner"},
     "TransformControlsDragStartMessage": {"type", "name", "owner"},
@@ -104,7 +105,8 @@ def _finite_numbers(value: Any, size: int, what: str, limit: float = math.inf) -
             raise Refused(f"{what} must be {size} numbers")
         f = float(v)
         if not math.isfinite(f) or abs(f) > limit:
-            raise Refused(f"{what} must be finite numbers of magnitude ≤ {limit:g}")
+            bound = f" of magnitude ≤ {limit:g}" if math.isfinite(limit) else ""
+            raise Refused(f"{what} must be finite numbers{bound}")
         out.append(f)
     return out
 
@@ -242,6 +244,7 @@ class InboundGate:
         self,
         server: viser.ViserServer,
         gizmos: dict[str, Any],
+        notify: Any = None,
         *,
         coalesce_s: float = COALESCE_S,
         client_rate: float = CLIENT_RATE,
@@ -262,13 +265,14 @@ class InboundGate:
         self.coalesced = 0  # updates replaced by a newer one before release
         self.dropped = 0  # frames over a client's rate
         self.last_refusal = ""  # the latest refusal's text (bounded)
-        self._notified: dict[int, float] = {}  # client id -> [s, monotonic] last notice
+        self.notify = notify  # (client, title, body) -> None; None: viser's notification
+        self._notified: dict[int, _TokenBucket] = {}  # client id -> its notification budget
 
     @classmethod
     def install(cls, server: viser.ViserServer, gui: SandboxGui) -> InboundGate:
         """Put a gate in front of every client of ``server`` (connections opened later)."""
         gizmos = {handle.name: handle for handle in gui.scene.gizmos.values()}
-        gate = cls(server, gizmos)
+        gate = cls(server, gizmos, gui.gate.notify_client)
         vi.on_websocket_open(server, gate.attach)
         server.on_client_disconnect(lambda client: gate._notified.pop(client.client_id, None))
         return gate
@@ -377,16 +381,19 @@ class InboundGate:
                     vi.resend_value(handle)
             except Exception as exc:  # a handle being removed: nothing to put back
                 log.debug("re-sending a refused value failed: %r", exc)
-        now = time.monotonic()
-        if now - self._notified.get(client_id, -math.inf) < NOTIFY_EVERY_S:
+        budget = self._notified.setdefault(client_id, _TokenBucket(NOTIFY_RATE, NOTIFY_BURST))
+        if not budget.take(time.monotonic()):
             return
-        self._notified[client_id] = now
         client = self.server.get_clients().get(client_id)
-        if client is not None:
-            try:
+        if client is None:
+            return
+        try:
+            if self.notify is not None:
+                self.notify(client, "Refused", reason)
+            else:
                 client.add_notification("Refused", reason, auto_close_seconds=5.0, color="red")
-            except Exception:  # the client is leaving
-                log.debug("refusal notification failed", exc_info=True)
+        except Exception:  # the client is leaving
+            log.debug("refusal notification failed", exc_info=True)
 
     def figures(self) -> dict[str, int]:
         """Counters since the start (tests, the Loop tab)."""

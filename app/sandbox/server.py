@@ -22,7 +22,7 @@ from space_teleop.planner.types import PlannerSettings
 
 from ..errors import AppError, PortInUse
 from ..loop.control import ControlLoop
-from ..loop.process import LoopProcess
+from ..loop.process import MAX_RESTARTS, LoopProcess
 from ..loop.robot import PlannerFactory
 from ..loop.validation import solver_names
 from ..options import add_algorithm_option, add_rate_option, add_robot_options, load_robot
@@ -78,10 +78,13 @@ class Sandbox:
         realtime: bool = True,
         isolate: bool = True,
         fast_start: bool = False,
+        max_restarts: int = MAX_RESTARTS,
         verbose: bool = False,
     ) -> None:
         if not (0 < publish_rate <= 120):
             raise AppError(f"publish rate must be in (0, 120] Hz, got {publish_rate}")
+        if max_restarts < 0:
+            raise AppError(f"max restarts must be ≥ 0, got {max_restarts}")
         if not (0 <= port <= 65535):
             raise AppError(f"port must be in 0..65535, got {port}")
         self.robot = robot if robot is not None else default_robot()
@@ -104,6 +107,7 @@ class Sandbox:
                 settings=settings,
                 planner_factory=planner_factory,
                 fast_start=fast_start,
+                max_restarts=max_restarts,
             )
         else:
             self.loop = ControlLoop(
@@ -192,6 +196,27 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         action="store_true",
         help="one driver (the first client to connect); every other client only watches",
     )
+    parser.add_argument(
+        "--max-restarts",
+        type=int,
+        default=MAX_RESTARTS,
+        help=f"restarts of a control loop process that died before the server gives up "
+        f"and exits with status {EXIT_LOOP_FAILED} (default {MAX_RESTARTS})",
+    )
+
+
+def stop_resource_tracker() -> None:
+    """Stop multiprocessing's resource tracker now and reap it (it would outlive us as
+    an orphan for a moment otherwise); private API, skipped where it is missing."""
+    from multiprocessing import resource_tracker
+
+    tracker = getattr(resource_tracker, "_resource_tracker", None)
+    stop = getattr(tracker, "_stop", None)
+    if stop is not None:
+        try:
+            stop()
+        except Exception as exc:  # never let the clean-up fail the stop
+            log.debug("resource tracker stop failed: %r", exc)
 
 
 def _raise_stop(signum: int, frame: FrameType | None) -> None:
@@ -217,6 +242,7 @@ def run(args: argparse.Namespace) -> int:
         algorithm=args.algorithm,
         view_only=args.view_only,
         fast_start=True,
+        max_restarts=args.max_restarts,
         verbose=False,
     )
     for signum in (signal.SIGTERM, signal.SIGHUP):
@@ -252,6 +278,7 @@ def run(args: argparse.Namespace) -> int:
             signal.signal(signum, signal.SIG_IGN)  # a second signal must not cut the stop
         t_stop = time.monotonic()
         sandbox.stop()
+        stop_resource_tracker()
     print(
         f"space-teleop: stopped ({reason}) in {time.monotonic() - t_stop:.1f} s",
         file=sys.stderr,
