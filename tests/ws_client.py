@@ -14,6 +14,7 @@ from typing import Any
 
 import msgspec
 import viser
+import zstandard
 from viser import _messages
 from websockets.exceptions import ConnectionClosed
 from websockets.sync.client import connect
@@ -22,7 +23,14 @@ from websockets.sync.client import connect
 class WsClient:
     """One fake browser connected to ``ws://127.0.0.1:port``."""
 
-    def __init__(self, port: int, timeout: float = 20.0) -> None:
+    def __init__(self, port: int, timeout: float = 20.0, *, keep: int = 0) -> None:
+        """``keep``: decode what the server sends and keep its latest ``keep`` messages
+        (dicts, in :attr:`messages`)."""
+        self.keep = keep
+        self.messages: list[dict[str, Any]] = []
+        self.bytes_received = 0
+        self.closed_code: int | None = None
+        self._zstd = zstandard.ZstdDecompressor()
         self.ws = connect(
             f"ws://127.0.0.1:{port}",
             subprotocols=[f"viser-v{viser.__version__}"],  # type: ignore[list-item]
@@ -53,10 +61,25 @@ class WsClient:
     def _drain(self) -> None:
         try:
             while True:
-                self.ws.recv()
+                frame = self.ws.recv()
                 self.received += 1
-        except (ConnectionClosed, OSError, RuntimeError):
+                self.bytes_received += len(frame)
+                if self.keep:
+                    self._decode(frame)  # type: ignore[arg-type]
+        except ConnectionClosed as exc:
+            self.closed_code = exc.rcvd.code if exc.rcvd is not None else None
+        except (OSError, RuntimeError):
             return
+
+    def _decode(self, frame: bytes) -> None:
+        """viser's frame: 8-byte sizes, zstd-compressed msgpack, then binary buffers."""
+        size = int.from_bytes(frame[8:16], "little")
+        inner = msgspec.msgpack.decode(self._zstd.decompress(frame[16 : 16 + size]))
+        self.messages.extend(inner["messages"])
+        del self.messages[: -self.keep]
+
+    def of_type(self, kind: str) -> list[dict[str, Any]]:
+        return [m for m in list(self.messages) if m.get("type") == kind]
 
     def send(self, message: _messages.Message) -> None:
         self.send_raw(msgspec.msgpack.encode(message.as_serializable_dict()))
