@@ -4,7 +4,9 @@
 - ``loop``: the real-time loop with headless browsers attached (:mod:`.loop`);
 - ``simulate``: headless throughput of ``simulate`` on the built-in scenarios
   (:mod:`.simulate`);
-- ``soak``: long random runs of the loop, checked at every step (:mod:`.soak`).
+- ``soak``: long random runs of the loop, checked at every step (:mod:`.soak`);
+- ``server``: ``serve``'s time to the first page (warm or ``--cold`` cache), to the
+  compiled planner, a websocket flood and the stop (:mod:`.server`).
 
 Each target module has ``add_arguments(parser)`` and ``run(args) -> int``.
 """
@@ -21,6 +23,7 @@ TARGETS: dict[str, tuple[str, str]] = {
     "loop": ("space_teleop.app.bench.loop", "the real-time loop with headless browsers attached"),
     "simulate": ("space_teleop.app.bench.simulate", "headless throughput of simulate"),
     "soak": ("space_teleop.app.bench.soak", "long random runs of the loop, checked every step"),
+    "server": ("space_teleop.app.bench.server", "serve: first page, compiled path, flood, stop"),
 }
 DEFAULT_TARGET = "planner"
 
@@ -38,4 +41,4 @@ def with_default_target(args: list[str]) -> list[str]:
 
 
 def run(args: argparse.Namespace) -> int:  # pragma: no cover - a target always sets _run
-    raise SystemExit("space-teleop bench: name a target (planner, loop, simulate, soak)")
+    raise SystemExit("space-teleop bench: name a target (planner, loop, simulate, soak, server)")
