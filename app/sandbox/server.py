@@ -227,6 +227,7 @@ def run(args: argparse.Namespace) -> int:
     """``space-teleop serve``: serve until Ctrl-C, SIGTERM or SIGHUP (one line, exit 0), or
     until the control loop died more often than allowed (exit 3)."""
     logging.basicConfig(level=logging.INFO, format="%(levelname)s %(name)s: %(message)s")
+    logging.getLogger("websockets").setLevel(logging.WARNING)  # no line per open/close
     if args.host in ("0.0.0.0", "::", ""):
         print(
             f"space-teleop: warning: binding {args.host or 'all interfaces'}: anyone on "
