@@ -11,7 +11,6 @@ import pytest
 import viser
 from viser import _messages
 from viser.extras import ViserUrdf
-
 from ws_client import WsClient, wait_until
 
 from space_teleop.app.sandbox import viser_internals as vi
