@@ -285,12 +285,19 @@ def test_flood_costs_the_sender_not_the_loop_or_the_watchers(space_robot, caplog
                 time.sleep(max(0.0, t0 + sent / 5000.0 - time.monotonic()))
             fps = (watcher.received - frames0) / (time.monotonic() - t0)
             stats = sb.loop.stats()
+            with WsClient(sb.port) as other:  # another client is served at once
+                t_end = time.monotonic()
+                _update(other, _handle(sb, "Run"), {"value": "Pause"})
+                wait_until(lambda: sb.loop.snapshot.paused, 1.0, what="Pause within 1 s")
+                paused_after = time.monotonic() - t_end
+            # The flooder's own backlog (it shares this process's GIL with the server)
+            # may take a moment longer; its latest target is never lost.
             wait_until(
                 lambda: np.allclose(sb.loop.snapshot.targets.p_world_ee, last, atol=1e-9),
-                timeout=1.0,
-                what="the flood's last target applied within 1 s (not behind)",
+                timeout=10.0,
+                what="the flood's last target applied",
             )
-        assert sent >= 10_000
+        assert sent >= 10_000 and paused_after < 1.0
         assert fps >= 10.0, f"watcher got {fps:.1f} frames/s"
         assert stats.max_stall_ms < 100.0, stats
         assert sb.inbound.coalesced + sb.inbound.dropped > sent // 2
