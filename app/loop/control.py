@@ -92,6 +92,7 @@ class ControlLoop(LoopCommands):
         self._notice_seq = 0
         self._momentum_residual = 0.0
         self._stats = TickStatistics(self.rate)
+        self._settings_copy: PlannerSettings | None = None
         self._snapshot = self._make_snapshot()
 
     # ------------------------------------------------------------------ the main robot
@@ -149,6 +150,7 @@ class ControlLoop(LoopCommands):
         with self._lock:
             cmd, self._cmd = self._cmd, Commands()
             self._pending = False
+        self._settings_copy = None  # settings may change below: copy them again
         if cmd.reset:
             self._guard(self._do_reset)
         if cmd.solver is not None and self._guard(self.planner.set_solver, cmd.solver):
@@ -256,7 +258,7 @@ class ControlLoop(LoopCommands):
             dtheta=main.dtheta,
             result=main.result,
             targets=self.targets,
-            settings=main.planner.settings,
+            settings=self._settings(),
             lower=main.planner.lower.copy(),
             upper=main.planner.upper.copy(),
             paused=self.paused,
@@ -292,6 +294,7 @@ class ControlLoop(LoopCommands):
         self.paused = bool(snap.paused)
         self.steps = int(round(snap.t / self.dt))
         self.ghost = None
+        self._settings_copy = None
         if snap.ghost is not None:
             ghost_settings = dataclasses.replace(settings, solver=snap.ghost.solver)
             ghost = SimulatedRobot(self.robot, self._factory, ghost_settings, self.h0, snap.ghost.q)
@@ -300,6 +303,16 @@ class ControlLoop(LoopCommands):
             ghost.copy_bounds_from(self.planner, lambda fn, *args: fn(*args))
             self.ghost = ghost
         self._snapshot = self._make_snapshot()
+
+    def _settings(self) -> PlannerSettings:
+        """A copy of the main planner's settings for the snapshots (the planner's own
+        object changes in place: a reader in another thread must never see that)."""
+        if (
+            self._settings_copy is None
+            or self._settings_copy.solver != self.planner.settings.solver
+        ):
+            self._settings_copy = dataclasses.replace(self.planner.settings)
+        return self._settings_copy
 
     def run_steps(self, n: int) -> Snapshot:
         """Run ``n`` ticks synchronously (no thread, no sleeping); returns the snapshot."""
