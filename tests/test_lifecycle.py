@@ -297,3 +297,31 @@ def test_page_says_server_stopped(space_robot: RobotModel):
                 browser.close()
     finally:
         sandbox.stop()
+
+
+def test_a_dead_loop_is_told_to_every_browser_and_continues(space_robot: RobotModel):
+    """kill -9 of the loop process: each client is notified with the reason, a new loop
+    continues from the last state (simulated time goes on, not from 0)."""
+    from fake_planner import fake_factory
+
+    from space_teleop.app.sandbox import Sandbox
+
+    sb = Sandbox(space_robot, port=free_port(), planner_factory=fake_factory, realtime=False)
+    sb.start()
+    try:
+        with WsClient(sb.port) as ws:
+            client_id = wait_until(lambda: sb.roles.clients, what="the client")[0]
+            wait_until(lambda: sb.loop.snapshot.t > 0.5, what="half a simulated second")
+            t_before = sb.loop.snapshot.t
+            os.kill(sb.loop._active.process.pid, signal.SIGKILL)
+
+            def told(text: str) -> bool:
+                return any(c == client_id and text in b for c, _, b in sb.gui.notifications)
+
+            wait_until(lambda: told("killed by signal 9 (SIGKILL)"), what="the death notice")
+            wait_until(lambda: told("restarted from the last state"), 30.0, what="the restart")
+            wait_until(lambda: sb.loop.snapshot.t > t_before + 0.2, what="stepping again")
+            assert sb.loop.restarts == 1 and sb.loop.failed is None
+            assert ws.received > 0
+    finally:
+        sb.stop()
