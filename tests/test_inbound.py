@@ -266,7 +266,9 @@ def test_flood_costs_the_sender_not_the_loop_or_the_watchers(space_robot, caplog
     caplog.set_level(logging.WARNING)
     from fake_planner import fake_factory
 
-    sb = Sandbox(space_robot, port=free_port(), planner_factory=fake_factory, realtime=False)
+    # realtime (SCHED_FIFO where allowed), as `serve` runs it: the gap then measures the
+    # flood, not the other jobs on a shared machine.
+    sb = Sandbox(space_robot, port=free_port(), planner_factory=fake_factory)
     sb.start()
     try:
         wait_until(lambda: sb.loop.stats().steps > 200, what="the loop running")
