@@ -273,6 +273,7 @@ class InboundGate:
         """Put a gate in front of every client of ``server`` (connections opened later)."""
         gizmos = {handle.name: handle for handle in gui.scene.gizmos.values()}
         gate = cls(server, gizmos, gui.gate.notify_client)
+        gui.inbound = gate  # its counters go to the Loop tab
         vi.on_websocket_open(server, gate.attach)
         server.on_client_disconnect(lambda client: gate._notified.pop(client.client_id, None))
         return gate
@@ -394,6 +395,13 @@ class InboundGate:
                 client.add_notification("Refused", reason, auto_close_seconds=5.0, color="red")
         except Exception:  # the client is leaving
             log.debug("refusal notification failed", exc_info=True)
+
+    def summary(self) -> str:
+        """One line for the Loop tab."""
+        return (
+            f"client messages: {self.received} received · {self.passed} passed · "
+            f"{self.refused} refused · {self.coalesced} coalesced · {self.dropped} over rate"
+        )
 
     def figures(self) -> dict[str, int]:
         """Counters since the start (tests, the Loop tab)."""

@@ -92,6 +92,7 @@ class SandboxGui:
         self._role_handles: dict[int, Any] = {}
         self._connect_lock = threading.Lock()
         self._gone: set[int] = set()  # clients that left before their connect callback
+        self.inbound: Any = None  # the InboundGate, once installed (its counters are shown)
         self.scene = Scene(server, robot, loop.snapshot)
         self.scene.wire_gizmos(self.gate, loop, self.shown, self.last_edit)
         self._build_panel()

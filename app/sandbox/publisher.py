@@ -198,7 +198,10 @@ class Publisher:
         shown.set("ghost", gui.ghost_status, "content", ghost_text(snap))
         shown.set("teaching", gui.teaching, "content", teaching_text(snap))
         clients = len(gui.roles.clients)
-        shown.set("loop", gui.loop_stats, "content", loop_text(stats, self.publish_rate, clients))
+        text = loop_text(stats, self.publish_rate, clients)
+        if gui.inbound is not None:
+            text += "\n\n" + gui.inbound.summary()
+        shown.set("loop", gui.loop_stats, "content", text)
 
 
 # ----------------------------------------------------------------------------- formatting
