@@ -244,6 +244,7 @@ def test_restored_loop_makes_the_same_next_step(space_robot: RobotModel):
     snap = original.snapshot
     restored = ControlLoop(space_robot, rate=1000.0)
     restored.restore(snap)
+    restored._warm_up()  # what run() does first: its throw-away step must not count
     assert restored.snapshot.t == pytest.approx(snap.t)
     a, b = original.run_steps(1), restored.run_steps(1)
     assert np.linalg.norm(a.dtheta) > 1e-3  # moving: a jump would show

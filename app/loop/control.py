@@ -366,13 +366,19 @@ class ControlLoop(LoopCommands):
 
     def _warm_up(self) -> None:
         """One throw-away planner step and teaching call: lazy imports and first-call
-        costs happen before the first deadline, not as a stall at start."""
+        costs happen before the first deadline, not as a stall at start. The planner's
+        previous command is kept (a restored loop continues from the snapshot's)."""
+        previous = getattr(self.planner, "dtheta_prev", None)
+        saved = previous.copy() if isinstance(previous, np.ndarray) else None
         try:
             self.planner.step(self.q, self.targets, self.dt)
             if hasattr(self.planner, "teaching"):
                 self.planner.teaching(self.q)
         except Exception:  # the real step reports it
             log.debug("warm-up step failed", exc_info=True)
+        finally:
+            if saved is not None:
+                _carry_command(self.planner, saved)
 
 
 def _carry_command(planner: Any, dtheta: np.ndarray) -> None:

@@ -360,6 +360,8 @@ class LoopProcess(LoopCommands):
             active = self._active
             if active is None:
                 raise LoopError("the loop process is not running")
+            if not active.alive and not active.stopping:
+                raise LoopError("the control loop is being restarted: try again in a moment")
             active.send_command(command)
 
     def set_motion(self, motion: Motion | None) -> None:
