@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import contextlib
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -189,7 +190,10 @@ def test_killed_server_takes_its_loop_process_along(served):
     assert wait_gone(s, STOP_WITHIN_S + 1.0) <= STOP_WITHIN_S
     assert not Path(f"/proc/{child}").exists() or child not in dict(session_processes(s.sid))
     log = s.log
-    assert "Traceback" not in log and log.count("server process went away") == 1, log
+    gone = re.findall(
+        r"control loop process: (?:the server process went away|the command pipe closed)", log
+    )
+    assert "Traceback" not in log and len(gone) == 1, log  # whichever it noticed first
     assert len(log) < 20_000
 
 

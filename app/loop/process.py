@@ -156,7 +156,8 @@ def _child_main(
     why = state["why"]
     if why and why != "handover":
         log.warning("control loop process: %s; exiting", why)
-        return
+        logging.shutdown()
+        os._exit(0)  # nobody to report to; the slow interpreter teardown is skipped too
     out.put(("stats", loop.stats()))
     out.put(("final" if why == "handover" else "stopped", loop.snapshot))
     out.close()
