@@ -17,7 +17,7 @@ import subprocess
 import sys
 import time
 import urllib.request
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from pathlib import Path
 
 import numpy as np
@@ -138,7 +138,8 @@ def wait_gone(served: Served, timeout: float) -> float:
 
 
 @pytest.fixture
-def served(tmp_path: Path) -> Iterator[Served]:
+def served(tmp_path: Path) -> Iterator[Callable[..., Served]]:
+    """Start ``serve`` (arguments, environment); every session is killed at the end."""
     started: list[Served] = []
 
     def start(*args: str, env: dict[str, str] | None = None) -> Served:
@@ -146,7 +147,7 @@ def served(tmp_path: Path) -> Iterator[Served]:
         started.append(s)
         return s
 
-    yield start  # type: ignore[misc]
+    yield start
     for s in started:  # whatever a failed test left: the whole session goes
         s.kill_all()
 
