@@ -10,8 +10,10 @@ from __future__ import annotations
 
 import sys
 import threading
+import time
 
 NOTICE_AFTER_S = 1.0  # say something if the kernels are not ready by then
+PROGRESS_EVERY_S = 15.0  # [s] between two "still compiling" lines
 _ready = False
 
 
@@ -26,11 +28,19 @@ def prepare_kernels() -> None:
     told = threading.Event()
 
     def notice() -> None:
-        if not done.wait(NOTICE_AFTER_S):
-            told.set()
+        if done.wait(NOTICE_AFTER_S):
+            return
+        told.set()
+        print(
+            "space-teleop: compiling the planner's kernels "
+            "(first run after install only, about 30 s; longer on a busy machine)…",
+            file=sys.stderr,
+            flush=True,
+        )
+        t0 = time.monotonic()
+        while not done.wait(PROGRESS_EVERY_S):  # progress, so a long wait is not a hang
             print(
-                "space-teleop: compiling the planner's kernels "
-                "(first run after install only, about 30 s)…",
+                f"space-teleop: still compiling … {time.monotonic() - t0 + NOTICE_AFTER_S:.0f} s",
                 file=sys.stderr,
                 flush=True,
             )
