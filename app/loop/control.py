@@ -92,6 +92,7 @@ class ControlLoop(LoopCommands):
         self._notice_seq = 0
         self._momentum_residual = 0.0
         self._stats = TickStatistics(self.rate)
+        self._settings_copy: PlannerSettings | None = None
         self._snapshot = self._make_snapshot()
 
     # ------------------------------------------------------------------ the main robot
@@ -149,6 +150,7 @@ class ControlLoop(LoopCommands):
         with self._lock:
             cmd, self._cmd = self._cmd, Commands()
             self._pending = False
+        self._settings_copy = None  # settings may change below: copy them again
         if cmd.reset:
             self._guard(self._do_reset)
         if cmd.solver is not None and self._guard(self.planner.set_solver, cmd.solver):
@@ -256,7 +258,7 @@ class ControlLoop(LoopCommands):
             dtheta=main.dtheta,
             result=main.result,
             targets=self.targets,
-            settings=main.planner.settings,
+            settings=self._settings(),
             lower=main.planner.lower.copy(),
             upper=main.planner.upper.copy(),
             paused=self.paused,
@@ -266,6 +268,51 @@ class ControlLoop(LoopCommands):
             teaching=self._teaching,
             notice=self._notice,
         )
+
+    def restore(self, snap: Snapshot) -> None:
+        """Continue from another loop's snapshot (a restarted or a faster loop process).
+
+        State, last command, targets, settings, bounds, pause and the ghost are taken
+        over, so the next step is the one the other loop would have made: the planner's
+        previous command is the snapshot's θ̇ (no jump). Simulated time carries on; a
+        preset motion in progress does not (it stops, the targets hold). Call before
+        :meth:`run` (loop thread not running).
+        """
+        if self.running:
+            raise LoopError("restore() needs a stopped loop")
+        settings = dataclasses.replace(snap.settings)
+        self.main = SimulatedRobot(self.robot, self._factory, settings, self.h0, snap.q)
+        self.main.dtheta = np.array(snap.dtheta, dtype=float)
+        self.main.result = snap.result
+        _carry_command(self.main.planner, snap.dtheta)
+        for i in range(self.robot.n):
+            lo, hi = float(snap.lower[i]), float(snap.upper[i])
+            if np.isfinite(lo) and np.isfinite(hi) and self.robot.joints[i].bounded:
+                self._guard(self.planner.set_joint_range, i, lo, hi)
+        self.targets = snap.targets.copy()
+        self._motion = None
+        self.paused = bool(snap.paused)
+        self.steps = int(round(snap.t / self.dt))
+        self.ghost = None
+        self._settings_copy = None
+        if snap.ghost is not None:
+            ghost_settings = dataclasses.replace(settings, solver=snap.ghost.solver)
+            ghost = SimulatedRobot(self.robot, self._factory, ghost_settings, self.h0, snap.ghost.q)
+            ghost.dtheta = np.array(snap.ghost.dtheta, dtype=float)
+            _carry_command(ghost.planner, snap.ghost.dtheta)
+            ghost.copy_bounds_from(self.planner, lambda fn, *args: fn(*args))
+            self.ghost = ghost
+        self._snapshot = self._make_snapshot()
+
+    def _settings(self) -> PlannerSettings:
+        """A copy of the main planner's settings for the snapshots (the planner's own
+        object changes in place: a reader in another thread must never see that)."""
+        if (
+            self._settings_copy is None
+            or self._settings_copy.solver != self.planner.settings.solver
+        ):
+            self._settings_copy = dataclasses.replace(self.planner.settings)
+        return self._settings_copy
 
     def run_steps(self, n: int) -> Snapshot:
         """Run ``n`` ticks synchronously (no thread, no sleeping); returns the snapshot."""
@@ -319,10 +366,24 @@ class ControlLoop(LoopCommands):
 
     def _warm_up(self) -> None:
         """One throw-away planner step and teaching call: lazy imports and first-call
-        costs happen before the first deadline, not as a stall at start."""
+        costs happen before the first deadline, not as a stall at start. The planner's
+        previous command is kept (a restored loop continues from the snapshot's)."""
+        previous = getattr(self.planner, "dtheta_prev", None)
+        saved = previous.copy() if isinstance(previous, np.ndarray) else None
         try:
             self.planner.step(self.q, self.targets, self.dt)
             if hasattr(self.planner, "teaching"):
                 self.planner.teaching(self.q)
         except Exception:  # the real step reports it
             log.debug("warm-up step failed", exc_info=True)
+        finally:
+            if saved is not None:
+                _carry_command(self.planner, saved)
+
+
+def _carry_command(planner: Any, dtheta: np.ndarray) -> None:
+    """Make ``dtheta`` [rad/s] the planner's previous command (its acceleration limits
+    start from it), if the planner keeps one (``dtheta_prev``)."""
+    previous = getattr(planner, "dtheta_prev", None)
+    if isinstance(previous, np.ndarray) and previous.shape == np.shape(dtheta):
+        previous[:] = dtheta

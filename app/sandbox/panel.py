@@ -92,12 +92,27 @@ class SandboxGui:
         self._role_handles: dict[int, Any] = {}
         self._connect_lock = threading.Lock()
         self._gone: set[int] = set()  # clients that left before their connect callback
+        self.inbound: Any = None  # the InboundGate, once installed (its counters are shown)
         self.scene = Scene(server, robot, loop.snapshot)
         self.scene.wire_gizmos(self.gate, loop, self.shown, self.last_edit)
         self._build_panel()
         self.publisher = Publisher(self, publish_rate)
         server.on_client_connect(self._on_connect)
         server.on_client_disconnect(self._on_disconnect)
+
+    def show_stopped(self) -> bool:
+        """Replace the status by "Server stopped" in every page (before the server
+        goes); True if it was sent."""
+        try:
+            self.status.content = (
+                "## ⏹ Server stopped\n\nThe control loop and the server are not running; "
+                "the robot is not controlled. Reload this page once the server runs again."
+            )
+            self.server.flush()
+        except Exception as exc:  # the server is already going away
+            log.debug("could not show the stop: %r", exc)
+            return False
+        return True
 
     @property
     def notifications(self):
