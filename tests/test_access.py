@@ -139,6 +139,25 @@ def test_share_url_requests_are_refused(sandbox):
 
 
 @pytest.mark.parametrize(
+    "path",
+    ["/" + "a" * 256, "/assets/" + "b" * 300 + ".js", "/" + "%61" * 256, "/x" * 1500],
+    ids=["segment-256", "segment-300", "encoded-256", "path-3000"],
+)
+def test_long_url_paths_are_not_found_not_a_server_error(sandbox, path):
+    """viser's file server raised OSError (HTTP 500) on a segment over 255 characters;
+    the sandbox answers 404, and the page is still served after."""
+    for request, expected in ((path, 404), ("/", 200)):
+        conn = http.client.HTTPConnection("127.0.0.1", sandbox.port, timeout=10)
+        try:
+            conn.request("GET", request)
+            response = conn.getresponse()
+            response.read()
+        finally:
+            conn.close()
+        assert response.status == expected, request[:40]
+
+
+@pytest.mark.parametrize(
     "path", ["/../../etc/passwd", "/%2e%2e/%2e%2e/etc/passwd", "//etc/passwd", "/..%2f..%2fetc"]
 )
 def test_http_paths_cannot_leave_the_client_folder(sandbox, path):

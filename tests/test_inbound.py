@@ -160,6 +160,21 @@ def test_setting_other_attributes_is_refused_and_controls_keep_working(sandbox):
     _publishing(sandbox)
 
 
+def test_a_leaving_client_leaves_no_state_behind(sandbox):
+    """Per-client state (the notification budget of a refused sender) is released when
+    the client leaves, so 20 hostile clients that come and go cost nothing lasting."""
+    gui = sandbox.gui
+    before = set(sandbox.inbound._notified)
+    for _ in range(20):
+        with WsClient(sandbox.port) as attacker:
+            refused = sandbox.inbound.refused
+            _update(attacker, gui.ee_position, {"label": "x"})
+            wait_until(lambda r=refused: sandbox.inbound.refused > r, what="a refusal")
+            assert set(sandbox.inbound._notified) - before  # its budget exists meanwhile
+    wait_until(lambda: set(sandbox.inbound._notified) <= before, what="budgets released")
+    _others_still_drive(sandbox)
+
+
 def test_bad_gizmo_poses_are_refused_and_publishing_goes_on(sandbox):
     """Issue 16 items 2 and 7: wrong lengths, nesting, NaN mid-drag on every gizmo."""
     scene = sandbox.gui.scene

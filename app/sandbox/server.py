@@ -30,7 +30,7 @@ from .inbound import InboundGate
 from .net import check_port_free
 from .panel import SandboxGui
 from .roles import Roles
-from .viser_internals import remove_share_url_handlers
+from .viser_internals import bounded_http_paths, remove_share_url_handlers
 
 log = logging.getLogger(__name__)
 
@@ -135,7 +135,10 @@ class Sandbox:
             return self
         check_port_free(self.host, self.requested_port)
         self.loop.start(realtime=self.realtime)  # before viser: the child is spawned clean
-        server = viser.ViserServer(host=self.host, port=self.requested_port, verbose=self.verbose)
+        with bounded_http_paths():  # viser's file server answers a long path with 500
+            server = viser.ViserServer(
+                host=self.host, port=self.requested_port, verbose=self.verbose
+            )
         if self.requested_port != 0 and server.get_port() != self.requested_port:
             server.stop()  # viser moved to another port: the address was taken meanwhile
             self.loop.stop()

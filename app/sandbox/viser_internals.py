@@ -1,6 +1,6 @@
 """Every use of viser's private internals, in one place (pinned: ``viser>=1.1.1,<1.2``).
 
-The sandbox needs five things viser has no public API for:
+The sandbox needs six things viser has no public API for:
 
 - putting a valid value back into a GUI handle whose stored value a client corrupted
   (:func:`restore_value`: the handle's ``_impl.value``);
@@ -13,6 +13,10 @@ The sandbox needs five things viser has no public API for:
 - re-sending a GUI value or a gizmo pose to every client after a refused message
   (:func:`resend_value`, :func:`resend_pose`: ``gui_api._websock_interface``,
   ``api._queue_scene_message``);
+- answering an over-long URL path with 404 instead of the 500 that viser's file
+  server raises (``OSError: File name too long``) (:func:`bounded_http_paths`: it
+  wraps the ``process_request`` viser hands to ``websockets.asyncio.server.serve``
+  while the server starts);
 - posing a :class:`~viser.extras.ViserUrdf` by writing its joint frames directly
   instead of ``update_cfg`` (:func:`urdf_joint_frames`: ``_joint_map_values``,
   ``_joint_frames``, ``_urdf``), which costs the control loop far less time.
@@ -23,8 +27,12 @@ The sandbox needs five things viser has no public API for:
 
 from __future__ import annotations
 
+import http
 import logging
+from collections.abc import Iterator
+from contextlib import contextmanager
 from typing import Any
+from urllib.parse import unquote
 
 import viser
 from viser.extras import ViserUrdf
@@ -117,3 +125,43 @@ def urdf_joint_frames(vis: ViserUrdf) -> tuple[list[Any], list[Any], list[str]]:
     urdf = getattr(vis, "_urdf", None)
     names = list(getattr(urdf, "actuated_joint_names", []))
     return joints, frames, names
+
+
+MAX_URL_SEGMENT = 255  # [characters] a path segment longer than this is no file of ours
+MAX_URL_PATH = 2048  # [characters] the whole path, before decoding
+
+
+def long_path(path: str) -> bool:
+    """``path`` (a request's, query included) is longer than any file viser serves."""
+    path = path.partition("?")[0]
+    if len(path) > MAX_URL_PATH:
+        return True
+    return any(len(s) > MAX_URL_SEGMENT for s in unquote(path).replace("\\", "/").split("/"))
+
+
+@contextmanager
+def bounded_http_paths() -> Iterator[None]:
+    """While a :class:`viser.ViserServer` is being created, wrap the HTTP handler it
+    gives websockets so that an over-long path gets a 404 (viser's own raises)."""
+    import websockets.asyncio.server as ws_server
+    from websockets.datastructures import Headers
+    from websockets.http11 import Response
+
+    original = ws_server.serve
+
+    def serve(*args: Any, process_request: Any = None, **kwargs: Any) -> Any:
+        inner = process_request
+        if inner is not None:
+
+            def process_request(connection: Any, request: Any) -> Any:
+                if long_path(request.path):
+                    return Response(http.HTTPStatus.NOT_FOUND, "NOT FOUND", Headers())
+                return inner(connection, request)
+
+        return original(*args, process_request=process_request, **kwargs)
+
+    ws_server.serve = serve
+    try:
+        yield
+    finally:
+        ws_server.serve = original
