@@ -67,6 +67,7 @@ class SoakReport:
     wall_seconds: float = 0.0
     nonfinite: int = 0  # steps with NaN/inf in q or θ̇
     limit_violations: int = 0  # joint-steps that left a range or moved further out
+    braking_overshoots: int = 0  # joint-steps further out while braking at a_max (allowed)
     speed_violations: int = 0  # joint-steps above the speed limit
     planner_errors: int = 0  # steps the planner failed (arm held)
     notices: int = 0  # commands rejected in the loop
@@ -110,7 +111,8 @@ class SoakReport:
             f"{self.wall_seconds:.1f} s wall ({self.step_us:.0f} µs/step)",
             f"non-finite steps {self.nonfinite} · planner errors {self.planner_errors} · "
             f"rejected commands {self.notices}",
-            f"limit violations {self.limit_violations} (worst excursion "
+            f"limit violations {self.limit_violations} (braking past a narrowed range, "
+            f"allowed: {self.braking_overshoots}; worst excursion "
             f"{self.worst_limit_excess:.2e} rad) · speed violations {self.speed_violations} "
             f"(max |θ̇|/v_max {self.worst_speed_ratio:.6f})",
             f"momentum residual max {self.worst_momentum_residual:.2e} (scale "
@@ -197,6 +199,7 @@ def run_soak(
     progress_steps = max(1, int(progress_every * rate))
     snap = loop.snapshot
     theta = robot.theta(snap.q)
+    prev = np.zeros(robot.n)  # the previous command (the acceleration limit's reference)
     wall0 = time.perf_counter()
     for k in range(steps):
         t = k / rate
@@ -229,7 +232,18 @@ def run_soak(
         inside = bounded & (out_before <= LIMIT_TOL)
         left = inside & (out_after > LIMIT_TOL)
         further = bounded & ~inside & (out_after > out_before + 1e-12)
+        # A range narrowed onto or past a moving joint (a zero-width range locks it
+        # where it is): with the acceleration limit the joint brakes at a_max and
+        # overshoots (by at most v²/2a) before it comes back; a step out of the range,
+        # or further out, is allowed only while the speed drops by the full a_max·dt.
+        a_step = loop.main.planner.acceleration_limits / rate
+        braking = np.abs(dtheta) <= np.abs(prev) - a_step + 1e-12
+        if loop.main.planner.settings.acceleration_limits_enabled:
+            report.braking_overshoots += int(np.count_nonzero((left | further) & braking))
+            left &= ~braking
+            further &= ~braking
         report.limit_violations += int(np.count_nonzero(left | further))
+        prev = dtheta.copy()
         if np.any(inside):
             report.worst_limit_excess = max(
                 report.worst_limit_excess, float(out_after[inside].max())
