@@ -3,10 +3,20 @@
 :func:`add_subcommands` builds both levels of subcommands (``space-teleop COMMAND`` and
 ``space-teleop bench TARGET``) from a table of modules.
 
-Every subcommand that runs a robot (``serve``, ``simulate``, ``compare``, ``export-demo``
-and each ``bench`` target) calls :func:`add_robot_options` and builds its robot with
-:func:`load_robot`; a new robot option (e.g. ``--arm NAME``) is one more line in each of
-those two functions. ``--rate``, ``--algorithm`` and ``--duration`` are defined here too.
+Every subcommand that runs a robot (``serve``, ``simulate``, ``compare``, ``sweep``,
+``export-demo`` and each ``bench`` target) calls :func:`add_robot_options` and builds its
+robot with :func:`load_robot`:
+
+- no option: the embedded space robot (``urdf/space_robot``);
+- ``--arm NAME`` (``panda``, ``ur5``, ``iiwa``… whatever the installed
+  ``example-robot-data`` ships, see :func:`planner.robots.available_arms`; or the path of
+  an arm's URDF): the arm mounted on a generated satellite bus
+  (:func:`planner.robots.mount_arm`), sized by ``--bus-size``, ``--bus-mass``,
+  ``--mount-point``;
+- ``--robot URDF``: a whole free-floating robot from its URDF (:func:`planner.model.from_urdf`).
+
+``--package-dir``, ``--srdf``, ``--home-state``, ``--lock`` and ``--ee-frame`` apply to
+both. ``--rate``, ``--algorithm`` and ``--duration`` are defined here too.
 """
 
 from __future__ import annotations
@@ -35,34 +45,146 @@ def add_subcommands(
 
 
 def add_robot_options(parser: argparse.ArgumentParser) -> None:
-    """``--robot URDF``, ``--ee-frame NAME``, ``--package-dir DIR`` (repeatable)."""
-    group = parser.add_argument_group("robot (default: the embedded space robot)")
-    group.add_argument("--robot", type=Path, default=None, help="URDF file of another robot")
-    group.add_argument("--ee-frame", default=None, help="end-effector frame of --robot")
+    """The robot options (see the module docstring); :func:`load_robot` reads them."""
+    from space_teleop.planner.robots import BUS_MASS, BUS_SIZE
+
+    group = parser.add_argument_group(
+        "robot (default: the embedded space robot)",
+        '--arm mounts an arm of example-robot-data (pip install "space-teleop[robots]") '
+        "on a generated satellite bus; --robot loads a whole free-floating robot's URDF.",
+    )
+    which = group.add_mutually_exclusive_group()
+    which.add_argument(
+        "--arm",
+        default=None,
+        metavar="NAME",
+        help="arm to mount on a satellite bus: panda, ur5, iiwa, … (what example-robot-data "
+        "ships) or an arm's URDF file",
+    )
+    which.add_argument("--robot", type=Path, default=None, help="URDF file of another robot")
     group.add_argument(
         "--package-dir",
         type=Path,
         action="append",
         default=[],
-        help="folder holding package:// mesh packages (repeatable; the URDF's folder is "
-        "always searched)",
+        metavar="DIR",
+        help="folder holding package:// mesh packages (repeatable; the URDF's folder, "
+        "ROS_PACKAGE_PATH, AMENT_PREFIX_PATH and installed share folders are searched too)",
+    )
+    group.add_argument(
+        "--srdf", type=Path, default=None, help="SRDF giving the home pose and end effector"
+    )
+    group.add_argument(
+        "--home-state",
+        default=None,
+        metavar="NAME",
+        help="SRDF group state used as the home pose (default: ready, home, default, else "
+        "the first)",
+    )
+    group.add_argument(
+        "--lock",
+        action="append",
+        default=None,
+        metavar="JOINT",
+        help="joint fixed at its home value, e.g. a gripper finger (repeatable; --arm "
+        "default: the arm's gripper joints)",
+    )
+    group.add_argument(
+        "--ee-frame",
+        default=None,
+        metavar="NAME",
+        help="end-effector frame (needed with --robot unless --srdf names one; --arm "
+        "default: the arm's description)",
+    )
+    bus = parser.add_argument_group("satellite bus (with --arm)")
+    bus.add_argument(
+        "--bus-size",
+        type=positive,
+        default=None,
+        metavar="M",
+        help=f"side of the cubic bus [m] (default {BUS_SIZE:g})",
+    )
+    bus.add_argument(
+        "--bus-mass",
+        type=positive,
+        default=None,
+        metavar="KG",
+        help=f"mass of the bus without its panels [kg] (default {BUS_MASS:g})",
+    )
+    bus.add_argument(
+        "--mount-point",
+        type=float,
+        nargs=3,
+        default=None,
+        metavar=("X", "Y", "Z"),
+        help="where the arm's root is fixed, bus frame [m] (default: centre of the +X face, "
+        "(size/2, 0, 0))",
     )
 
 
-def load_robot(args: argparse.Namespace) -> RobotModel:
-    """The robot the options of :func:`add_robot_options` name.
+_BUS_OPTIONS = ("bus_size", "bus_mass", "mount_point")
 
-    Meshes are looked up in the ``--package-dir`` folders, then in the URDF's own.
+
+def load_robot(args: argparse.Namespace) -> RobotModel:
+    """The robot the options of :func:`add_robot_options` name (see the module docstring).
+
+    With ``--robot`` meshes are looked up in the ``--package-dir`` folders, then in the
+    URDF's own.
     """
+    arm = getattr(args, "arm", None)
+    srdf = getattr(args, "srdf", None)
+    home_state = getattr(args, "home_state", None)
+    lock = getattr(args, "lock", None)
+    bus_given = [o for o in _BUS_OPTIONS if getattr(args, o, None) is not None]
+    if arm is None and bus_given:
+        flags = ", ".join("--" + o.replace("_", "-") for o in bus_given)
+        raise AppError(f"{flags}: the satellite bus options need --arm")
+    if srdf is not None:
+        srdf = check_regular_file(srdf, "--srdf")
+    if arm is not None:
+        from space_teleop.planner.robots import mount_arm
+
+        kwargs = {o: getattr(args, o) for o in bus_given}
+        return mount_arm(
+            Path(arm) if arm.endswith(".urdf") else arm,
+            ee_frame=args.ee_frame,
+            srdf=srdf,
+            home_state=home_state,
+            lock=lock,
+            package_dirs=args.package_dir,
+            **kwargs,
+        )
     if args.robot is None:
-        if args.ee_frame is not None:
-            raise AppError("--ee-frame needs --robot")
+        given = [
+            flag
+            for flag, value in (
+                ("--ee-frame", args.ee_frame),
+                ("--srdf", srdf),
+                ("--home-state", home_state),
+                ("--lock", lock),
+                ("--package-dir", args.package_dir or None),
+            )
+            if value is not None
+        ]
+        if given:
+            raise AppError(f"{', '.join(given)}: needs --robot or --arm")
         return default_robot()
-    if args.ee_frame is None:
-        raise AppError("--robot needs --ee-frame (the end-effector frame's name)")
+    if args.ee_frame is None and srdf is None:
+        raise AppError(
+            "--robot needs --ee-frame (the end-effector frame's name) or an --srdf naming one"
+        )
+    if home_state is not None and srdf is None:
+        raise AppError("--home-state needs --srdf")
     robot_file = check_regular_file(args.robot, "--robot")
     package_dirs = [*args.package_dir, robot_file.resolve().parent]
-    return from_urdf(robot_file, args.ee_frame, package_dirs=package_dirs)
+    return from_urdf(
+        robot_file,
+        args.ee_frame,
+        package_dirs=package_dirs,
+        srdf=srdf,
+        home_state=home_state,
+        lock=lock or (),
+    )
 
 
 def positive(text: str) -> float:

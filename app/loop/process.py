@@ -19,10 +19,9 @@ import multiprocessing as mp
 import queue
 import threading
 import time
-from pathlib import Path
 from typing import Any
 
-from space_teleop.planner.model import RobotModel, from_urdf
+from space_teleop.planner.model import LoadSpec, RobotModel
 from space_teleop.planner.planner import warm_up
 from space_teleop.planner.types import PlannerSettings
 
@@ -43,7 +42,7 @@ _RESET_STATS = Command("reset_stats")
 
 
 def _child_main(
-    spec: tuple[str, str, tuple[str, ...]],
+    spec: LoadSpec,
     loop_kwargs: dict[str, Any],
     commands: Any,
     out: Any,
@@ -52,8 +51,7 @@ def _child_main(
 ) -> None:
     if realtime:  # first: the queue's feeder thread, started below, inherits the class
         try_realtime_priority()
-    urdf_path, ee_frame, package_dirs = spec
-    robot = from_urdf(Path(urdf_path), ee_frame, package_dirs=[Path(d) for d in package_dirs])
+    robot = spec.load()  # the same robot as the parent's (SRDF home, locks, mounting)
     warm_up()  # load the compiled kernels now: "ready" means the first tick runs at speed
     loop = ControlLoop(robot, **loop_kwargs)
     out.put(("snapshot", loop.snapshot))
@@ -152,7 +150,16 @@ class LoopProcess(LoopCommands):
         receive, self._send = _CONTEXT.Pipe(duplex=False)
         self._out = _CONTEXT.Queue()
         robot = self.robot
-        spec = (str(robot.urdf_path), robot.ee_frame, tuple(str(d) for d in robot.package_dirs))
+        spec = robot.spec
+        if spec is None:  # built by hand: the URDF, its end effector and package folders
+            spec = LoadSpec(
+                "urdf",
+                (
+                    ("path", robot.urdf_path),
+                    ("ee_frame", robot.ee_frame),
+                    ("package_dirs", tuple(robot.package_dirs)),
+                ),
+            )
         self._process = _CONTEXT.Process(
             target=_child_main,
             args=(spec, self._kwargs, receive, self._out, realtime, self._snapshot_every),
