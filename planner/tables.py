@@ -2,7 +2,8 @@
 
 - :class:`RobotTables` (built once per robot by :func:`robot_tables`): the joint tree
   (kinds, axes, placements, inertias), the end-effector frame, the arm's bounded
-  joints and speed limits, and the clearance pairs with their broad-phase proxies.
+  joints and speed limits, and the clearance pairs with their broad-phase proxies
+  (:func:`proxy_table`: the robot's fitted capsules, :mod:`.proxies`).
 - :class:`Workspace` (one per planner, mutable): the editable joint ranges and
   acceleration limits, the last command, and the buffers a step measures into (joint
   poses, twists, centroidal map, pair distances).
@@ -26,6 +27,7 @@ from numba.experimental import structref
 from .constraints.clearance import ClearancePairs
 from .errors import UnsupportedJoint
 from .kernels import INTERPRETED, kernel
+from .kernels.distance import PROXY_BOX, PROXY_CAPSULE, PROXY_SPHERE
 from .kernels.frames import CONTINUOUS, PRISMATIC, REVOLUTE, ROOT
 from .kernels.gjk import SHAPE_BOX, SHAPE_CAPSULE, SHAPE_CYLINDER, SHAPE_OTHER, SHAPE_SPHERE
 from .kernels.structs import B1, B2, BOOL, F1, F2, F3, FLOAT, I1, I2, INT, define_struct
@@ -62,16 +64,16 @@ ROBOT_TABLE_FIELDS = (
     ("shape_joint", I1),  # (ng,)
     ("shape_R", F3),  # (ng, 3, 3) shape frame in its joint frame
     ("shape_p", F2),  # (ng, 3) proxy centre in its joint frame
-    ("shape_kind", I1),  # SHAPE_SPHERE | _BOX | _CYLINDER | _CAPSULE | _OTHER
-    ("shape_size", F2),  # (ng, 3) radius / half sides / (radius, half length)
+    ("shape_kind", I1),  # exact kind: SHAPE_SPHERE | _BOX | _CYLINDER | _CAPSULE | _OTHER
+    ("shape_size", F2),  # (ng, 3) radius / half sides / (radius, half length); 0: _OTHER
     ("pair_first", I1),  # (m,) coal's first geometry of each pair
     ("pair_second", I1),
     ("pair_joints", I2),  # (m, 2) joints of the pair's first and second body
     ("proxy_a", I1),  # (m,) shape on the capsule/sphere side
-    ("proxy_b", I1),  # (m,) shape on the box/sphere side
-    ("a_size", F2),  # (m, 2) radius, half length
-    ("b_box", B1),  # (m,)
-    ("b_size", F2),  # (m, 3) half sides, or radius in column 0
+    ("proxy_b", I1),  # (m,) shape on the box/capsule/sphere side
+    ("a_size", F2),  # (m, 2) radius, half length (0: a sphere) [m]
+    ("b_kind", I1),  # (m,) PROXY_SPHERE | PROXY_BOX | PROXY_CAPSULE
+    ("b_size", F2),  # (m, 3) half sides, (radius, half length, 0) or (radius, 0, 0) [m]
     ("obstacle", INT),  # index of the obstacle among the shapes
     ("use_gjk", BOOL),  # exact distances of non-sphere primitive pairs by the compiled GJK
 )
@@ -106,7 +108,7 @@ def _new_robot_tables(
     parent, kind, idx_q, idx_v, axis, R_parent_joint, p_parent_joint, support, mass, com,
     inertia, bounded, v_max, ee_joint, R_joint_ee, p_joint_ee, shoulder_joint, reach, rank_tol,
     shape_joint, shape_R, shape_p, shape_kind, shape_size, pair_first, pair_second, pair_joints,
-    proxy_a, proxy_b, a_size, b_box, b_size, obstacle, use_gjk,
+    proxy_a, proxy_b, a_size, b_kind, b_size, obstacle, use_gjk,
 ):  # fmt: skip
     t = structref.new(_ROBOT_TABLES_TYPE)
     t.parent, t.kind, t.idx_q, t.idx_v, t.axis = parent, kind, idx_q, idx_v, axis
@@ -119,7 +121,7 @@ def _new_robot_tables(
     t.shape_joint, t.shape_R, t.shape_p, t.shape_kind = shape_joint, shape_R, shape_p, shape_kind
     t.shape_size, t.pair_first, t.pair_second = shape_size, pair_first, pair_second
     t.pair_joints, t.proxy_a, t.proxy_b, t.a_size = pair_joints, proxy_a, proxy_b, a_size
-    t.b_box, t.b_size, t.obstacle, t.use_gjk = b_box, b_size, obstacle, use_gjk
+    t.b_kind, t.b_size, t.obstacle, t.use_gjk = b_kind, b_size, obstacle, use_gjk
     return t
 
 
@@ -200,20 +202,6 @@ def joint_table(robot: RobotModel) -> dict[str, np.ndarray]:
     }
 
 
-def _proxy(geometry: coal.CollisionGeometry) -> tuple[str, np.ndarray, np.ndarray]:
-    """``(kind, size, local centre)``: exact sphere/box, capsule around a cylinder/capsule,
-    else the sphere around the local AABB."""
-    if isinstance(geometry, coal.Sphere):
-        return "sphere", np.array([geometry.radius, 0.0, 0.0]), np.zeros(3)
-    if isinstance(geometry, coal.Box):
-        return "box", np.array(geometry.halfSide, dtype=float), np.zeros(3)
-    if isinstance(geometry, coal.Cylinder | coal.Capsule):
-        return "capsule", np.array([geometry.radius, geometry.halfLength, 0.0]), np.zeros(3)
-    geometry.computeLocalAABB()
-    radius = float(geometry.aabb_radius)
-    return "sphere", np.array([radius, 0.0, 0.0]), np.array(geometry.aabb_center, dtype=float)
-
-
 def _as_sphere(kind: str, size: np.ndarray) -> float:
     """Radius of a sphere around the proxy (centred on it)."""
     if kind == "box":
@@ -229,53 +217,83 @@ _SHAPE_CODES = {
     coal.Cylinder: SHAPE_CYLINDER,
     coal.Capsule: SHAPE_CAPSULE,
 }
+_PROXY_CODES = {"sphere": PROXY_SPHERE, "box": PROXY_BOX, "capsule": PROXY_CAPSULE}
+
+
+def _pair_sides(
+    g1: int, g2: int, proxies: list[tuple[str, np.ndarray]]
+) -> tuple[int, int, str, str]:
+    """``(a, b, kind of a, kind of b)``: which geometry of a pair is on side ``a`` (a
+    capsule or a sphere) and which on side ``b`` (a box, a capsule or a sphere).
+
+    A box goes to side b (the larger if both are; the other box is then bounded by its
+    sphere on side a); two capsules keep their order; a capsule goes to side a of a sphere.
+    """
+    (k1, s1), (k2, s2) = proxies[g1], proxies[g2]
+    if k2 == "box" and (k1 != "box" or _as_sphere(k2, s2) >= _as_sphere(k1, s1)):
+        a, b = g1, g2
+    elif k1 == "box":
+        a, b = g2, g1
+    elif k1 == "capsule":
+        a, b = g1, g2
+    else:
+        a, b = g2, g1
+    ka, kb = proxies[a][0], proxies[b][0]
+    if ka == "box":  # box–box: side a's box bounded by its sphere
+        ka = "sphere"
+    return a, b, ka, kb
 
 
 def proxy_table(pairs: ClearancePairs, use_gjk: bool) -> dict[str, object]:
-    """The clearance fields of :class:`RobotTables`: shapes, pairs and their proxies."""
+    """The clearance fields of :class:`RobotTables`: shapes, pairs and their proxies.
+
+    Each robot geometry's proxy is :attr:`.model.RobotModel.collision_proxies` (exact for
+    spheres, boxes and capsules, the capsule around a cylinder, the fitted capsule that
+    bounds a mesh's every vertex, :mod:`.proxies`); ``shape_R``/``shape_p`` are the
+    proxy's frame in its joint's frame (a primitive's own frame). ``shape_kind`` stays
+    the geometry's exact kind (``SHAPE_OTHER`` for meshes): the closed forms and GJK run
+    on exact shapes only; a mesh pair inside its buffer goes to coal.
+    """
     objects = pairs.geometry.geometryObjects
+    robot_proxies = pairs.robot.collision_proxies
     ng = len(objects)
     shape_R = np.empty((ng, 3, 3))
     shape_p = np.empty((ng, 3))
     shape_kind = np.empty(ng, dtype=np.int64)
     shape_size = np.zeros((ng, 3))
-    proxies = []
+    proxies: list[tuple[str, np.ndarray]] = []
     for g, obj in enumerate(objects):
-        kind, size, centre = _proxy(obj.geometry)
         shape_kind[g] = _SHAPE_CODES.get(type(obj.geometry), SHAPE_OTHER)
+        if g == pairs.obstacle_id:  # placed and sized by the targets at every step
+            kind, size, placement = "sphere", np.zeros(3), obj.placement
+        else:
+            proxy = robot_proxies[g]
+            if proxy.name != obj.name:
+                raise AssertionError(f"proxy {g} is {proxy.name!r}, geometry {obj.name!r}")
+            kind, size, placement = proxy.kind, proxy.size, proxy.placement
         if shape_kind[g] != SHAPE_OTHER:
             shape_size[g] = size
-        shape_R[g] = obj.placement.rotation
-        shape_p[g] = obj.placement.translation + obj.placement.rotation @ centre
-        proxies.append((kind, size))
+        shape_R[g] = placement.rotation
+        shape_p[g] = placement.translation
+        proxies.append((kind, np.asarray(size, dtype=float)))
     m = len(pairs.pairs)
     proxy_a = np.empty(m, dtype=np.int64)
     proxy_b = np.empty(m, dtype=np.int64)
     a_size = np.zeros((m, 2))
-    b_box = np.zeros(m, dtype=np.bool_)
+    b_kind = np.zeros(m, dtype=np.int64)
     b_size = np.zeros((m, 3))
     for k, (g1, g2) in enumerate(pairs.pairs):
-        (k1, s1), (k2, s2) = proxies[g1], proxies[g2]
-        # Side b: the box (the larger if both are), else a sphere; side a: the other.
-        if k2 == "box" and (k1 != "box" or _as_sphere(k2, s2) >= _as_sphere(k1, s1)):
-            a, b = g1, g2
-        elif k1 == "box":
-            a, b = g2, g1
-        elif k1 == "capsule":
-            a, b = g1, g2
-        else:
-            a, b = g2, g1
-        (ka, sa), (kb, sb) = proxies[a], proxies[b]
-        proxy_a[k], proxy_b[k] = a, b
+        a, b, ka, kb = _pair_sides(g1, g2, proxies)
+        (_, sa), (_, sb) = proxies[a], proxies[b]
+        proxy_a[k], proxy_b[k], b_kind[k] = a, b, _PROXY_CODES[kb]
         if ka == "capsule":
             a_size[k] = sa[:2]
         else:
-            a_size[k, 0] = _as_sphere(ka, sa)
-        if kb == "box":
-            b_box[k] = True
-            b_size[k] = sb
+            a_size[k, 0] = _as_sphere(proxies[a][0], sa)
+        if kb == "sphere":
+            b_size[k, 0] = sb[0]
         else:
-            b_size[k, 0] = _as_sphere(kb, sb)
+            b_size[k] = sb
     return {
         "shape_joint": _c([g.parentJoint for g in objects], np.int64),
         "shape_R": shape_R,
@@ -288,7 +306,7 @@ def proxy_table(pairs: ClearancePairs, use_gjk: bool) -> dict[str, object]:
         "proxy_a": proxy_a,
         "proxy_b": proxy_b,
         "a_size": a_size,
-        "b_box": b_box,
+        "b_kind": b_kind,
         "b_size": b_size,
         "obstacle": int(pairs.obstacle_id),
         "use_gjk": bool(use_gjk),

@@ -35,6 +35,22 @@ def space_robot() -> RobotModel:
     return default_robot()
 
 
+@pytest.fixture(scope="session")
+def panda_on_bus(tmp_path_factory: pytest.TempPathFactory) -> RobotModel:
+    """The stock example-robot-data Panda mounted on the default bus (``--arm panda``).
+
+    Needs example-robot-data (the ``test`` extra installs it; without it tests using
+    this fixture fail). The mounted URDF and the capsule fits go to a private cache.
+    """
+    from space_teleop.planner.robots import mount_arm
+
+    with pytest.MonkeyPatch.context() as monkeypatch:
+        monkeypatch.setenv("SPACE_TELEOP_CACHE", str(tmp_path_factory.mktemp("panda-cache")))
+        robot = mount_arm("panda")
+        assert robot.collision_proxies  # fitted now, inside the private cache
+    return robot
+
+
 def random_theta(robot: RobotModel, rng: np.random.Generator, margin: float = 0.1) -> np.ndarray:
     """Joint coordinates drawn inside the limits (shrunk by ``margin`` of each range)."""
     lo = np.where(np.isfinite(robot.lower), robot.lower, -np.pi)

@@ -123,7 +123,8 @@ def test_obstacle_activates_clearance(space_robot):
 
 def test_compiled_distances_match_coal(robot):
     """The step's own distances (closed forms, GJK) equal coal's on every pair within
-    the broad phase's threshold, to 1e-8 m (coal's witness accuracy at its 1e-10 gap)."""
+    the broad phase's threshold, to 1e-9 m (both stop at a 1e-10 m duality gap; the
+    largest difference seen is 1.4e-10 m)."""
     rng = np.random.default_rng(11)
     planner = Planner(robot)
     planner.settings.clearance_buffer = 1.0
@@ -140,5 +141,5 @@ def test_compiled_distances_match_coal(robot):
         pin.forwardKinematics(robot.model, data, q)
         planner.pairs.exact(data, targets.obstacle_center, 0.15, coal_d, witness)
         near = d < 1.05
-        np.testing.assert_allclose(d[near], coal_d[near], atol=1e-8)
+        np.testing.assert_allclose(d[near], coal_d[near], rtol=0, atol=1e-9)
         assert np.all(d[~near] <= coal_d[~near] + 1e-12)  # elsewhere a lower bound

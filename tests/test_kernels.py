@@ -192,10 +192,13 @@ def test_sphere_distance_matches_coal(kind):
     assert checked > 50
 
 
-def test_broad_phase_never_misses_a_pair(robot):
+def _check_broad_phase(robot, configurations: int = 40) -> tuple[int, int]:
     """Seeded random configurations and obstacles: every pair the exact distance puts
     inside the buffer is computed exactly (or flagged for coal), and every bound is
-    below coal's distance (clipped at 0: penetration depths are not bounded)."""
+    below coal's distance (clipped at 0: penetration depths are not bounded).
+    Returns ``(pairs computed exactly in the buffer, pairs flagged)``."""
+    from space_teleop.planner.step import measure
+
     planner = Planner(robot)
     s = planner.settings
     rng = np.random.default_rng(5)
@@ -203,14 +206,12 @@ def test_broad_phase_never_misses_a_pair(robot):
     data = robot.model.createData()
     a = planner.arrays
     flagged = exact = 0
-    for _ in range(40):
+    for _ in range(configurations):
         q = random_q(robot, rng)
         q[:3] = 0.0
         targets = planner.default_targets(q)
         targets.obstacle_center = rng.normal(scale=0.8, size=3)
         targets.obstacle_radius = float(rng.uniform(0.05, 0.4))
-        from space_teleop.planner.step import measure
-
         center = np.ascontiguousarray(targets.obstacle_center)
         radius = targets.obstacle_radius
         measure(planner.tables, planner.work, q, center, radius, threshold, True)
@@ -224,7 +225,54 @@ def test_broad_phase_never_misses_a_pair(robot):
         assert np.all(computed[in_buffer] | needs_exact[in_buffer])
         flagged += int(needs_exact.sum())
         exact += int((computed & in_buffer & ~needs_exact).sum())
+    return exact, flagged
+
+
+def test_broad_phase_never_misses_a_pair(robot):
+    exact, _ = _check_broad_phase(robot)
     assert exact > 0  # the sphere pairs are exercised
+
+
+def test_capsule_proxies_bound_the_panda_meshes(panda_on_bus):
+    """The stock Panda's meshes behind their fitted capsules (mesh–box, mesh–sphere and
+    mesh–mesh pairs, the last through the capsule–capsule bound): no pair in the buffer
+    is missed, every bound is below coal's distance, and far pairs skip coal."""
+    from space_teleop.planner.kernels.distance import PROXY_BOX, PROXY_CAPSULE, PROXY_SPHERE
+
+    tables = Planner(panda_on_bus).table_arrays
+    kinds = set(tables["b_kind"].tolist())
+    assert {PROXY_BOX, PROXY_CAPSULE, PROXY_SPHERE} <= kinds
+    _, flagged = _check_broad_phase(panda_on_bus, configurations=25)
+    pairs = tables["proxy_a"].size
+    assert 0 < flagged < 0.5 * 25 * pairs  # coal only for what the capsules cannot exclude
+
+
+def test_segment_distance_matches_coal_capsules():
+    """The capsule–capsule bound's segment distance vs coal's capsule pairs (radius r on
+    both: coal's distance + 2r), random, parallel, crossing and degenerate segments."""
+    import coal
+
+    rng = np.random.default_rng(8)
+    r = 1e-3
+    for i in range(400):
+        Ra, Rb = _rotation(rng), _rotation(rng)
+        if i % 4 == 1:
+            Rb = Ra.copy()  # parallel
+        a, b = rng.normal(scale=0.3, size=3), rng.normal(scale=0.3, size=3)
+        ha, hb = rng.uniform(0.0, 0.4, size=2)
+        if i % 8 == 3:
+            ha = 0.0  # a point
+        d = kdist.segment_segment(a, Ra, ha, b, Rb, hb)
+        req, res = coal.DistanceRequest(), coal.DistanceResult()
+        req.gjk_tolerance = 1e-12
+        coal.distance(
+            coal.Capsule(r, 2 * ha), coal.Transform3s(Ra, a),
+            coal.Capsule(r, 2 * hb), coal.Transform3s(Rb, b), req, res,
+        )  # fmt: skip
+        if res.min_distance > 1e-6:  # separated: coal's distance is the segments' − 2r
+            assert d == pytest.approx(res.min_distance + 2 * r, abs=1e-9)
+        else:
+            assert d <= 2 * r + 1e-9
 
 
 def _random_shape(rng: np.random.Generator):

@@ -1,10 +1,11 @@
 """Compiled clearance distances: a conservative broad phase and closed forms.
 
 The broad phase bounds each collision pair's distance from below with simple proxies
-(a capsule around a cylinder, capsule or mesh, a sphere around anything else, the
-exact box for boxes), so only pairs that may be inside their buffer get an exact
-distance: closed form for sphere pairs, GJK (:mod:`.gjk`) for other primitives, coal
-for the rest and for overlaps. No pair that could be active is skipped (tested).
+(a capsule around a cylinder, a capsule, or a mesh's every vertex (:mod:`planner.proxies`),
+the exact box for boxes, a sphere for spheres and anything else), so only pairs that may
+be inside their buffer get an exact distance: closed form for sphere pairs, GJK
+(:mod:`.gjk`) for other primitives, coal for meshes and for overlaps. No pair that
+could be active is skipped (tested).
 """
 
 from __future__ import annotations
@@ -18,6 +19,11 @@ from .gjk import SHAPE_BOX, SHAPE_CAPSULE, SHAPE_CYLINDER, SHAPE_OTHER, SHAPE_SP
 
 GJK_TOLERANCE = 1e-10  # [m] duality gap at which GJK stops (coal's is set to the same)
 GOLDEN_BRACKET = 1e-4  # [m] golden-section search stops at this bracket (bound loosened by it)
+
+# The broad phase's side-b proxy of a pair (side a is always a capsule or a sphere).
+PROXY_SPHERE = 0
+PROXY_BOX = 1
+PROXY_CAPSULE = 2
 
 
 @kernel
@@ -41,6 +47,54 @@ def _segment_point(a: np.ndarray, R_a: np.ndarray, half_length: float, x: np.nda
     t = (x[0] - a[0]) * ux + (x[1] - a[1]) * uy + (x[2] - a[2]) * uz
     t = min(max(t, -half_length), half_length)
     ex, ey, ez = x[0] - a[0] - t * ux, x[1] - a[1] - t * uy, x[2] - a[2] - t * uz
+    return math.sqrt(ex * ex + ey * ey + ez * ez)
+
+
+@kernel
+def segment_segment(
+    a: np.ndarray, R_a: np.ndarray, ha: float, b: np.ndarray, R_b: np.ndarray, hb: float
+) -> float:
+    """Distance between the segments ``a ± ha · z_a`` and ``b ± hb · z_b`` (``z = R[:, 2]``).
+
+    The closed form of Ericson (*Real-Time Collision Detection*, 5.1.9): the closest
+    points of the two lines, clamped to the segments (each clamp re-solved once).
+    """
+    ux, uy, uz = R_a[0, 2], R_a[1, 2], R_a[2, 2]
+    vx, vy, vz = R_b[0, 2], R_b[1, 2], R_b[2, 2]
+    # segment starts p1 = a − ha u, p2 = b − hb v; directions d1 = 2 ha u, d2 = 2 hb v
+    p1x, p1y, p1z = a[0] - ha * ux, a[1] - ha * uy, a[2] - ha * uz
+    p2x, p2y, p2z = b[0] - hb * vx, b[1] - hb * vy, b[2] - hb * vz
+    d1x, d1y, d1z = 2.0 * ha * ux, 2.0 * ha * uy, 2.0 * ha * uz
+    d2x, d2y, d2z = 2.0 * hb * vx, 2.0 * hb * vy, 2.0 * hb * vz
+    rx, ry, rz = p1x - p2x, p1y - p2y, p1z - p2z
+    aa = d1x * d1x + d1y * d1y + d1z * d1z
+    ee = d2x * d2x + d2y * d2y + d2z * d2z
+    ff = d2x * rx + d2y * ry + d2z * rz
+    eps = 1e-300
+    if aa <= eps and ee <= eps:  # two points
+        s = t = 0.0
+    elif aa <= eps:  # the first segment is a point
+        s = 0.0
+        t = min(max(ff / ee, 0.0), 1.0)
+    else:
+        cc = d1x * rx + d1y * ry + d1z * rz
+        if ee <= eps:  # the second segment is a point
+            t = 0.0
+            s = min(max(-cc / aa, 0.0), 1.0)
+        else:
+            bb = d1x * d2x + d1y * d2y + d1z * d2z
+            denom = aa * ee - bb * bb
+            s = min(max((bb * ff - cc * ee) / denom, 0.0), 1.0) if denom > 0.0 else 0.0
+            t = (bb * s + ff) / ee
+            if t < 0.0:
+                t = 0.0
+                s = min(max(-cc / aa, 0.0), 1.0)
+            elif t > 1.0:
+                t = 1.0
+                s = min(max((bb - cc) / aa, 0.0), 1.0)
+    ex = p1x + s * d1x - p2x - t * d2x
+    ey = p1y + s * d1y - p2y - t * d2y
+    ez = p1z + s * d1z - p2z - t * d2z
     return math.sqrt(ex * ex + ey * ey + ez * ez)
 
 
@@ -201,8 +255,9 @@ def clearance_distances(
     Pairs with a sphere on one side and a sphere, box, cylinder or capsule on the other
     are computed exactly here (:func:`sphere_distance`). Every other pair gets a lower
     bound from its proxies: side ``a`` a capsule (radius ``a_size[k, 0]``, half length
-    ``a_size[k, 1]``, 0: a sphere), side ``b`` a box (``b_box[k]``, half sides
-    ``b_size[k]``) or a sphere (radius ``b_size[k, 0]``); if the bound is below
+    ``a_size[k, 1]``, 0: a sphere), side ``b`` (``b_kind[k]``) a box (half sides
+    ``b_size[k]``), a capsule (radius, half length) or a sphere (radius
+    ``b_size[k, 0]``); if the bound is below
     ``threshold`` the pair's exact distance comes from GJK (``use_gjk``, primitives
     only, warm-started from ``gjk_guess[k]``) or, failing that, is flagged for coal.
     Fills ``distance (m,)``, ``witness (m, 9)`` and ``needs_exact (m,)`` and returns how
@@ -212,7 +267,7 @@ def clearance_distances(
     """
     shape_joint, shape_R, shape_p, shape_kind = t.shape_joint, t.shape_R, t.shape_p, t.shape_kind
     shape_size, pair_first, pair_second = t.shape_size, t.pair_first, t.pair_second
-    proxy_a, proxy_b, a_size, b_box, b_size = t.proxy_a, t.proxy_b, t.a_size, t.b_box, t.b_size
+    proxy_a, proxy_b, a_size, b_kind, b_size = t.proxy_a, t.proxy_b, t.a_size, t.b_kind, t.b_size
     obstacle, use_gjk = t.obstacle, t.use_gjk
     m = proxy_a.shape[0]
     witness[:] = 0.0
@@ -266,13 +321,16 @@ def clearance_distances(
         ra = obstacle_radius if a == obstacle else a_size[k, 0]
         hl = a_size[k, 1]
         ca = centers[a]
-        if b_box[k]:
+        if b_kind[k] == PROXY_BOX:
             # The capsule's bounding sphere first (1 evaluation); the segment search only
             # when that bound is not enough to rule the pair out.
             d = point_box_distance(ca[0], ca[1], ca[2], centers[b], rotations[b], b_size[k]) - hl
             if hl > 0.0 and d - ra < threshold:
                 d = _segment_box(ca, rotations[a], hl, centers[b], rotations[b], b_size[k])
             distance[k] = d - ra
+        elif b_kind[k] == PROXY_CAPSULE:
+            d = segment_segment(ca, rotations[a], hl, centers[b], rotations[b], b_size[k, 1])
+            distance[k] = d - ra - b_size[k, 0]
         else:
             rb = obstacle_radius if b == obstacle else b_size[k, 0]
             distance[k] = _segment_point(ca, rotations[a], hl, centers[b]) - ra - rb
