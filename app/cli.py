@@ -1,5 +1,5 @@
 """``space-teleop`` command line: ``serve`` (default), ``bench``, ``simulate``, ``compare``,
-``export-demo``.
+``sweep``, ``export-demo``, ``find-singularity``.
 
 Each subcommand lives in its own module with ``add_arguments(parser)`` and
 ``run(args) -> int``; the options they share (robot, rate, algorithm) are defined once
@@ -29,6 +29,10 @@ SUBCOMMANDS: dict[str, tuple[str, str]] = {
     "export-demo": (
         "space_teleop.app.headless.export_demo",
         "write a self-contained static web demo",
+    ),
+    "find-singularity": (
+        "space_teleop.app.headless.find_singularity",
+        "find and commit a robot's algorithmic-singularity path (for the singularity scenario)",
     ),
 }
 

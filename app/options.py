@@ -187,6 +187,21 @@ def load_robot(args: argparse.Namespace) -> RobotModel:
     )
 
 
+def robot_options_text(args: argparse.Namespace) -> str:
+    """The robot options given, as command-line text (for reports), e.g. ``--arm panda``."""
+    parts: list[str] = []
+    for name in ("arm", "robot", "srdf", "home_state", "ee_frame", "bus_size", "bus_mass"):
+        value = getattr(args, name, None)
+        if value is not None:
+            parts.append(f"--{name.replace('_', '-')} {value}")
+    for name in ("package_dir", "lock"):
+        parts += [f"--{name.replace('_', '-')} {v}" for v in getattr(args, name, None) or ()]
+    point = getattr(args, "mount_point", None)
+    if point is not None:
+        parts.append("--mount-point " + " ".join(f"{x:g}" for x in point))
+    return " ".join(parts)
+
+
 def positive(text: str) -> float:
     """An argparse type: a finite number > 0."""
     try:

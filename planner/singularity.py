@@ -1,9 +1,10 @@
 """Find algorithmic singularities: ``J_g P`` loses rank while ``J_b``, ``J_g`` do not.
 
-Used once to find the configuration committed in
-``urdf/space_robot/algorithmic_singularity.json`` (``python -m
-space_teleop.planner.singularity`` re-runs the search), and to build the target path
-through it that the tests and scenarios use.
+Used once per robot to find the configuration committed in
+``urdf/space_robot/algorithmic_singularity.json`` (the default robot; ``python -m
+space_teleop.planner.singularity`` re-runs its search) or ``urdf/singular_paths/<robot>.json``
+(``space-teleop find-singularity`` with any robot's options), and to build the target
+path through it that the tests and scenarios use.
 """
 
 from __future__ import annotations
@@ -111,29 +112,50 @@ def load(path: Path) -> dict:
     return json.loads(Path(path).read_text())
 
 
+def path_record(
+    robot: RobotModel,
+    theta: np.ndarray,
+    about: str,
+    offset: float = 0.1,
+    duration: float = 10.0,
+    overshoot: float = 1.5,
+) -> dict:
+    """The JSON record of a singular path through ``theta`` (what :func:`singular_path`
+    reads): the configuration, its measures, the approach direction and the line's
+    ``offset`` (along the direction, [rad]), ``duration`` [s] and ``overshoot``."""
+    m = measures(robot, theta)
+    return {
+        "about": about,
+        "joint_names": list(robot.joint_names),
+        "theta_deg": np.degrees(theta).round(8).tolist(),
+        "sigma_J_b": m.sigma_J_b.tolist(),
+        "sigma_J_g_position": m.sigma_J_g.tolist(),
+        "sigma_J_gP_position": m.sigma_J_gP.tolist(),
+        "approach_direction": approach_direction(robot, theta).tolist(),
+        "offset": offset,
+        "duration": duration,
+        "overshoot": overshoot,
+    }
+
+
 def main() -> None:
+    """Re-run the default robot's search (``space-teleop find-singularity`` does this for
+    any robot)."""
     from space_teleop.urdf import DEFAULT_URDF_DIR
 
     from .model import default_robot
 
     robot = default_robot()
     theta = find_algorithmic_singularity(robot)
-    m = measures(robot, theta)
-    data = {
-        "about": "algorithmic singularity of the default robot: sigma_3(J_g,pos P) ~ 0 while "
+    data = path_record(
+        robot,
+        theta,
+        "algorithmic singularity of the default robot: sigma_3(J_g,pos P) ~ 0 while "
         "J_b and J_g,pos stay well conditioned; found by planner/singularity.py",
-        "theta_deg": np.degrees(theta).round(4).tolist(),
-        "sigma_J_b": m.sigma_J_b.tolist(),
-        "sigma_J_g_position": m.sigma_J_g.tolist(),
-        "sigma_J_gP_position": m.sigma_J_gP.tolist(),
-        "approach_direction": approach_direction(robot, theta).tolist(),
-        "offset": 0.1,
-        "duration": 10.0,
-        "overshoot": 1.5,
-    }
+    )
     out = DEFAULT_URDF_DIR / "algorithmic_singularity.json"
     out.write_text(json.dumps(data, indent=2) + "\n")
-    print(f"wrote {out}: {data['theta_deg']} σ(J_gP) = {m.sigma_J_gP}")
+    print(f"wrote {out}: {data['theta_deg']} σ(J_gP) = {data['sigma_J_gP_position']}")
 
 
 if __name__ == "__main__":

@@ -87,6 +87,7 @@ def run_scenario_batch(
         raise AppError(f"unknown algorithm '{solver}'")
     dt = 1.0 / rate
     steps = int(round(duration * rate))
+    scenario = scenario.for_robot(robot)  # its variant, reach-scaled lengths, absolute ranges
     settings = scenario.planner_settings(solver)
     planner = Planner(robot, settings)
     sim = Simulator(robot)

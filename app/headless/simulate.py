@@ -109,6 +109,7 @@ def run_scenario(
     if every < 1:
         raise AppError(f"--every must be ≥ 1, got {every}")
     scenario.check_robot(robot)
+    scenario = scenario.for_robot(robot)  # its variant, reach-scaled lengths, absolute ranges
     prepare_kernels()
     if engine not in ENGINES:
         raise AppError(f"unknown engine '{engine}' (known: {', '.join(ENGINES)})")

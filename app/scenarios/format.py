@@ -87,6 +87,10 @@ SEGMENT_KINDS = ("hold", "line", "circle", "base_rotation", "singular_path", "wa
 _TOP_FIELDS = {
     "name",
     "description",
+    "robot",
+    "reference_reach",
+    "reference_base_coupling",
+    "robots",
     "duration",
     "settings",
     "initial_joints_deg",
@@ -103,14 +107,17 @@ _SEGMENT_FIELDS: dict[str, set[str]] = {
     "wander": {"seed", "amplitude", "components", "period_min", "period_max", "ramp"},
 }
 _SETTING_FIELDS = {f.name: f for f in dataclasses.fields(PlannerSettings) if f.name != "solver"}
+_VARIANT_FIELDS = {"initial_joints_deg", "joint_ranges"}  # what "robots": {key: {…}} may set
+ALL_JOINTS = "*"  # joint_ranges[].joint: every bounded arm joint
+INITIAL_KINDS = ("singular_path", "near_body")  # initial_joints_deg computed for the robot
 
 
 def singular_path_of(robot: RobotModel):
-    """The committed target line into the default robot's algorithmic singularity."""
-    from space_teleop.planner.singularity import load, singular_path
-    from space_teleop.urdf import DEFAULT_URDF_DIR
+    """The committed target line into ``robot``'s algorithmic singularity
+    (:func:`.fit.singular_path_for`)."""
+    from .fit import singular_path_for
 
-    return singular_path(robot, load(DEFAULT_URDF_DIR / "algorithmic_singularity.json"))
+    return singular_path_for(robot)
 
 
 class ScenarioError(SpaceTeleopError, ValueError):
@@ -130,8 +137,9 @@ class Segment:
 @dataclasses.dataclass(frozen=True)
 class JointRangeChange:
     t: float  # [s]
-    joint: str
+    joint: str  # a joint name, or ALL_JOINTS
     range_rad: tuple[float, float] | None  # None: back to the URDF limits
+    from_home: bool = False  # range_rad is relative to the joint's home value
 
 
 @dataclasses.dataclass(frozen=True)
@@ -147,17 +155,38 @@ class Scenario:
     obstacle: tuple[tuple[float, float, float], float] | None  # (center [m], radius [m])
     segments: tuple[Segment, ...]
     source: str  # file the scenario came from (for messages)
+    robot: str | None = None  # the robot (key) this scenario is written for; None: any
+    reference_reach: float | None = None  # [m] arm reach its lengths are written for
+    reference_base_coupling: float | None = None  # σ₁(J_b) its base angles are written for
+    # robot key -> (initial_joints_deg, joint_ranges) used on that robot instead
+    variants: dict[str, tuple[Any, tuple[JointRangeChange, ...] | None]] = dataclasses.field(
+        default_factory=dict
+    )
+
+    def for_robot(self, robot: RobotModel) -> Scenario:
+        """This scenario fitted to ``robot`` (:func:`.fit.fit_to_robot`): its variant if
+        it has one, lengths scaled to its reach, relative joint ranges made absolute."""
+        from .fit import fit_to_robot
+
+        return fit_to_robot(self, robot)
 
     def planner_settings(self, solver: str) -> PlannerSettings:
         return dataclasses.replace(PlannerSettings(solver=solver), **self.settings)
 
     def initial_theta(self, robot: RobotModel) -> np.ndarray:
         """Initial joint angles [rad] (validated against the robot)."""
+        fitted = self.for_robot(robot)
+        if fitted is not self:
+            return fitted.initial_theta(robot)
         init = self.initial_joints_deg
         if init is None:
             return robot.theta(robot.q_home())
         if init == "singular_path":
             return singular_path_of(robot).theta_start.copy()
+        if init == "near_body":
+            from .fit import near_body_theta
+
+            return near_body_theta(robot)
         theta = np.radians(np.asarray(init, dtype=float))
         where = f"scenario '{self.source}': initial_joints_deg"
         if theta.shape != (robot.n,):
@@ -172,7 +201,12 @@ class Scenario:
         return theta
 
     def check_robot(self, robot: RobotModel) -> None:
-        """Raise :class:`ScenarioError` if the scenario names joints the robot lacks."""
+        """Raise :class:`ScenarioError` if the scenario does not fit ``robot``: written
+        for another robot, joints it lacks, ranges outside its limits, no singular path."""
+        fitted = self.for_robot(robot)
+        if fitted is not self:
+            fitted.check_robot(robot)
+            return
         self.initial_theta(robot)
         for i, change in enumerate(self.joint_ranges):
             where = f"scenario '{self.source}': joint_ranges[{i}]"
@@ -190,10 +224,8 @@ class Scenario:
                         f"{change.joint}'s URDF limits [{np.degrees(robot.lower[j]):.1f}, "
                         f"{np.degrees(robot.upper[j]):.1f}]°"
                     )
-        if any(s.kind == "singular_path" for s in self.segments) and robot.n != 7:
-            raise ScenarioError(
-                f"scenario '{self.source}': segment kind 'singular_path' needs the default robot"
-            )
+        if any(s.kind == "singular_path" for s in self.segments):
+            singular_path_of(robot)  # this robot's committed path, or a clear error
 
     def motion(self, robot: RobotModel) -> Callable[[float, Targets], Targets]:
         """The target program as a loop motion ``f(t, targets at start) -> targets``."""
@@ -334,34 +366,29 @@ def parse_scenario(raw: Any, source: str = "<scenario>") -> Scenario:
             except InvalidSetting as exc:
                 raise c.fail(f"settings.{key}", str(exc)) from None
 
-    init = raw.get("initial_joints_deg")
-    if init is not None and init != "singular_path":
-        if not isinstance(init, list) or not init:
-            raise c.fail(
-                "initial_joints_deg", f"expected a list of angles or 'singular_path', got {init!r}"
-            )
-        init = tuple(c.number(v, f"initial_joints_deg[{i}]") for i, v in enumerate(init))
-
-    ranges = raw.get("joint_ranges", [])
-    if not isinstance(ranges, list):
-        raise c.fail("joint_ranges", "expected a list")
-    changes = []
-    for i, item in enumerate(ranges):
-        where = f"joint_ranges[{i}]"
-        c.keys(item, where, {"t", "joint", "range_deg"}, {"t", "joint", "range_deg"})
-        t = c.number(item["t"], f"{where}.t", min_=0.0)
-        if not isinstance(item["joint"], str):
-            raise c.fail(f"{where}.joint", f"expected a joint name, got {item['joint']!r}")
-        rng = item["range_deg"]
-        if rng == "urdf":
-            value = None
-        else:
-            lo, hi = c.vector(rng, f"{where}.range_deg", 2)
-            if lo > hi:
-                raise c.fail(f"{where}.range_deg", f"reversed range [{lo:g}, {hi:g}]")
-            value = (math.radians(lo), math.radians(hi))
-        changes.append(JointRangeChange(t, item["joint"], value))
-    changes.sort(key=lambda ch: ch.t)
+    init = _parse_initial(c, raw.get("initial_joints_deg"), "initial_joints_deg")
+    changes = _parse_ranges(c, raw.get("joint_ranges", []), "joint_ranges")
+    robot = raw.get("robot")
+    if robot is not None and (not isinstance(robot, str) or not robot.strip()):
+        raise c.fail("robot", f"expected a robot's name, got {robot!r}")
+    reach = raw.get("reference_reach")
+    if reach is not None:
+        reach = c.number(reach, "reference_reach", positive=True)
+    coupling = raw.get("reference_base_coupling")
+    if coupling is not None:
+        coupling = c.number(coupling, "reference_base_coupling", positive=True)
+    variants_raw = raw.get("robots", {})
+    if not isinstance(variants_raw, dict):
+        raise c.fail("robots", "expected an object: robot name -> fields used on that robot")
+    variants = {}
+    for key, fields in variants_raw.items():
+        where = f"robots.{key}"
+        c.keys(fields, where, _VARIANT_FIELDS, set())
+        v_init = _parse_initial(c, fields.get("initial_joints_deg"), f"{where}.initial_joints_deg")
+        v_ranges = None
+        if "joint_ranges" in fields:
+            v_ranges = _parse_ranges(c, fields["joint_ranges"], f"{where}.joint_ranges")
+        variants[key] = (v_init, v_ranges)
 
     obstacle = None
     if "obstacle" in raw:
@@ -393,7 +420,50 @@ def parse_scenario(raw: Any, source: str = "<scenario>") -> Scenario:
         obstacle=obstacle,
         segments=tuple(segments),
         source=source,
+        robot=robot,
+        reference_reach=reach,
+        reference_base_coupling=coupling,
+        variants=variants,
     )
+
+
+def _parse_initial(c: _Checker, init: Any, where: str) -> tuple[float, ...] | str | None:
+    if init is None or init in INITIAL_KINDS:
+        return init
+    if not isinstance(init, list) or not init:
+        raise c.fail(
+            where, f"expected a list of angles, 'singular_path' or 'near_body', got {init!r}"
+        )
+    return tuple(c.number(v, f"{where}[{i}]") for i, v in enumerate(init))
+
+
+def _parse_ranges(c: _Checker, ranges: Any, where_list: str) -> tuple[JointRangeChange, ...]:
+    if not isinstance(ranges, list):
+        raise c.fail(where_list, "expected a list")
+    changes = []
+    for i, item in enumerate(ranges):
+        where = f"{where_list}[{i}]"
+        relative = isinstance(item, dict) and "range_from_home_deg" in item
+        key = "range_from_home_deg" if relative else "range_deg"
+        c.keys(item, where, {"t", "joint", "range_deg", "range_from_home_deg"}, {"t", "joint", key})
+        if relative and "range_deg" in item:
+            raise c.fail(where, "give range_deg or range_from_home_deg, not both")
+        t = c.number(item["t"], f"{where}.t", min_=0.0)
+        if not isinstance(item["joint"], str):
+            raise c.fail(f"{where}.joint", f"expected a joint name, got {item['joint']!r}")
+        rng = item[key]
+        if rng == "urdf" and not relative:
+            value = None
+        else:
+            lo, hi = c.vector(rng, f"{where}.{key}", 2)
+            if lo > hi:
+                raise c.fail(f"{where}.{key}", f"reversed range [{lo:g}, {hi:g}]")
+            if relative and not lo <= 0.0 <= hi:
+                raise c.fail(f"{where}.{key}", f"[{lo:g}, {hi:g}] must contain 0 (the home)")
+            value = (math.radians(lo), math.radians(hi))
+        changes.append(JointRangeChange(t, item["joint"], value, relative))
+    changes.sort(key=lambda ch: ch.t)
+    return tuple(changes)
 
 
 def _parse_segment(c: _Checker, seg: Any, where: str) -> Segment:

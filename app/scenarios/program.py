@@ -31,6 +31,7 @@ class TargetProgram:
     """
 
     def __init__(self, scenario: Scenario, robot: RobotModel) -> None:
+        scenario = scenario.for_robot(robot)  # lengths scaled to the robot's reach
         self.scenario = scenario
         self.segments = scenario.segments
         self._velocity = None
