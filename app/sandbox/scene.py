@@ -308,6 +308,11 @@ class UrdfPoser:
                 else np.zeros(3)
             )
             self.frames[name] = (frame.name, offset, joint.child)
+        # Once through update_cfg: the fixed joints' frames (an arm's mount on its bus, a
+        # hand on its flange) are placed there only; the fast path moves the actuated ones.
+        if self._urdf_names:
+            order = [robot.joint_names.index(n) for n in self._urdf_names]
+            vis.update_cfg(np.asarray(robot.q_home_theta)[order])
 
     def update(self, theta: np.ndarray) -> None:
         if not self._items:
