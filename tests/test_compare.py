@@ -34,12 +34,15 @@ def test_compare_rejects_unknown_solver(tmp_path: Path, capsys):
 
 def test_readme_table_is_the_generated_one(tmp_path: Path):
     """The README quotes compare's overview table; --readme rewrites it from a run."""
-    from space_teleop.app.headless.compare import README_BEGIN, overview_table
+    from space_teleop.app.headless.compare import README_BEGIN, overview_table, readme_begin
 
     root = Path(__file__).resolve().parents[1]
     committed = (root / "static" / "comparison.md").read_text()
     readme = (root / "README.md").read_text()
     assert f"{README_BEGIN}\n{overview_table(committed)}<!--" in readme
+    panda = (root / "static" / "comparison-panda.md").read_text()
+    assert f"{readme_begin('panda')}\n{overview_table(panda)}<!--" in readme
+    assert "--arm panda" in panda and "Joint-limit violations" in panda
     scenarios = root / "app" / "scenarios" / "README.md"
     assert "988 rad/s" not in scenarios.read_text()  # no stale copy of the figures
 
