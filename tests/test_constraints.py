@@ -142,4 +142,6 @@ def test_compiled_distances_match_coal(robot):
         planner.pairs.exact(data, targets.obstacle_center, 0.15, coal_d, witness)
         near = d < 1.05
         np.testing.assert_allclose(d[near], coal_d[near], rtol=0, atol=1e-9)
-        assert np.all(d[~near] <= coal_d[~near] + 1e-12)  # elsewhere a lower bound
+        # elsewhere a lower bound (or exact: closed forms hold at any distance, and coal's
+        # own result there is good to its 1e-10 gap, not to 1e-12)
+        assert np.all(d[~near] <= coal_d[~near] + 1e-9)
