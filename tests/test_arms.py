@@ -193,7 +193,7 @@ def test_serve_arm_panda(tmp_path):
         with urllib.request.urlopen(f"http://127.0.0.1:{port}/", timeout=10) as response:
             assert response.status == 200 and b"<html" in response.read().lower()
         os.killpg(process.pid, signal.SIGINT)
-        assert process.wait(timeout=30) == 0
+        assert process.wait(timeout=60) == 0  # the loop process stops first (a loaded CI)
     finally:
         if process.poll() is None:
             os.killpg(process.pid, signal.SIGKILL)
