@@ -7,6 +7,7 @@ the package; without it they fail, they are not skipped).
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import signal
@@ -194,10 +195,10 @@ def test_serve_arm_panda(tmp_path):
             assert response.status == 200 and b"<html" in response.read().lower()
         os.killpg(process.pid, signal.SIGINT)
         assert process.wait(timeout=60) == 0  # the loop process stops first (a loaded CI)
-    finally:
-        if process.poll() is None:
+    finally:  # the whole group, the spawned loop process included, even if serve exited
+        with contextlib.suppress(ProcessLookupError):
             os.killpg(process.pid, signal.SIGKILL)
-            process.wait(10)
+        process.wait(10)
 
 
 def test_browser_renders_the_panda(panda_on_bus):
