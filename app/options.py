@@ -58,7 +58,7 @@ def add_robot_options(parser: argparse.ArgumentParser) -> None:
         "--arm",
         default=None,
         metavar="NAME",
-        help="arm to mount on a satellite bus: panda, ur5, iiwa, … (what example-robot-data "
+        help="arm to mount on a satellite bus: panda, ur5, xarm7, … (what example-robot-data "
         "ships) or an arm's URDF file",
     )
     which.add_argument("--robot", type=Path, default=None, help="URDF file of another robot")
