@@ -102,7 +102,7 @@ def singular_path_for(robot: RobotModel, path: Path | None = None) -> SingularPa
 #: ``"near_body"``: the start's smallest link–body distance, as a fraction of the buffer
 #: beyond ``clearance_min`` (inside the buffer: the clearance rows are active).
 NEAR_BODY_FRACTION = 0.45
-_NEAR_BODY: dict[int, np.ndarray] = {}
+_NEAR_BODY: dict[tuple, np.ndarray] = {}  # by URDF file (a mounted one's name is its hash)
 
 
 def near_body_theta(robot: RobotModel) -> np.ndarray:
@@ -112,7 +112,8 @@ def near_body_theta(robot: RobotModel) -> np.ndarray:
     clearance buffer for any robot (checked with the exact distances). Deterministic
     (a 2° scan per joint and direction, then bisection), cached per robot.
     """
-    cached = _NEAR_BODY.get(id(robot))
+    key = (str(robot.urdf_path), robot.ee_frame, tuple(robot.q_home_theta.tolist()))
+    cached = _NEAR_BODY.get(key)
     if cached is not None:
         return cached.copy()
     from space_teleop.planner.planner import Planner
@@ -188,7 +189,7 @@ def near_body_theta(robot: RobotModel) -> np.ndarray:
             f"robot '{robot_key(robot)}': no start near the body found (nearest link "
             f"{d:.3f} m from it)"
         )
-    _NEAR_BODY[id(robot)] = theta
+    _NEAR_BODY[key] = theta
     return theta.copy()
 
 
