@@ -34,10 +34,9 @@ import queue
 import signal
 import threading
 import time
-from pathlib import Path
 from typing import Any
 
-from space_teleop.planner.model import RobotModel, from_urdf
+from space_teleop.planner.model import LoadSpec, RobotModel
 from space_teleop.planner.types import PlannerSettings
 
 from ..errors import LoopError
@@ -60,8 +59,22 @@ INTERPRETED_RATE = 250.0  # [Hz] loop rate while the kernels run interpreted (~1
 MAX_RESTARTS = 3
 
 
+def _load_spec(robot: RobotModel) -> LoadSpec:
+    """How the loop process rebuilds ``robot`` (SRDF home, locks, mounting included)."""
+    if robot.spec is not None:
+        return robot.spec
+    return LoadSpec(  # built by hand: the URDF, its end effector and package folders
+        "urdf",
+        (
+            ("path", robot.urdf_path),
+            ("ee_frame", robot.ee_frame),
+            ("package_dirs", tuple(robot.package_dirs)),
+        ),
+    )
+
+
 def _child_main(
-    spec: tuple[str, str, tuple[str, ...]],
+    spec: LoadSpec,
     loop_kwargs: dict[str, Any],
     commands: Any,
     out: Any,
@@ -79,8 +92,7 @@ def _child_main(
         try_realtime_priority()
     from space_teleop.planner.planner import warm_up
 
-    urdf_path, ee_frame, package_dirs = spec
-    robot = from_urdf(Path(urdf_path), ee_frame, package_dirs=[Path(d) for d in package_dirs])
+    robot = spec.load()  # the same robot as the parent's (SRDF home, locks, mounting)
     if loop_kwargs.get("planner_factory") is None:
         warm_up()  # compile or load the kernels now: the first tick runs at speed
     loop = ControlLoop(robot, **loop_kwargs)
@@ -182,7 +194,7 @@ class _Child:
         receive, self.send = _CONTEXT.Pipe(duplex=False)
         self.out = _CONTEXT.Queue()
         robot = owner.robot
-        spec = (str(robot.urdf_path), robot.ee_frame, tuple(str(d) for d in robot.package_dirs))
+        spec = _load_spec(robot)
         kwargs = dict(owner._kwargs, rate=rate)
         snapshot_every = max(1, round(rate / owner.snapshot_rate))
         self.process = _CONTEXT.Process(
