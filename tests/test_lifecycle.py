@@ -218,10 +218,11 @@ def test_killed_loop_process_is_reported_restarted_then_the_server_gives_up(serv
     assert len(log) < 20_000  # no per-tick flood
 
 
-def test_cold_start_answers_at_once_with_the_interpreted_planner(served, tmp_path):
+def test_cold_start_answers_at_once_then_the_compiled_path_takes_over(served, tmp_path):
     """An empty kernel cache: the page answers within 10 s, the interpreted loop runs,
-    the panel says the fast planner is compiling (the compiled path taking over is
-    measured by ``space-teleop bench server --cold``; here it would cost ~40 s)."""
+    the panel says the fast planner is compiling; when the compile is done (30–150 s
+    with the machine's load: the one slow test, it is the issue's) the compiled loop
+    takes over and publishing goes on, with only it left running."""
     env = dict(os.environ, SPACE_TELEOP_CACHE=str(tmp_path / "cache"))
     env.pop("NUMBA_CACHE_DIR", None)
     s = served(env=env)
@@ -232,7 +233,14 @@ def test_cold_start_answers_at_once_with_the_interpreted_planner(served, tmp_pat
     with WsClient(s.port) as watcher:  # frames keep coming: the loop runs and publishes
         wait_until(lambda: watcher.received > 20, 10.0, what="published frames")
     assert any((tmp_path / "cache").glob("kernels-*")), "the compile uses the fresh cache"
-    os.kill(s.proc.pid, signal.SIGTERM)  # stops the compiling child too
+    wait_until(lambda: "compiled planner active" in s.log, 400.0, what=s.log[-2000:])
+    wait_until(
+        lambda: not any(p in interpreted for p, _ in s.processes()), 10.0, what="handover"
+    )
+    with WsClient(s.port) as watcher:  # the compiled loop publishes
+        wait_until(lambda: watcher.received > 20, 10.0, what="frames after the handover")
+    assert "Traceback" not in s.log
+    os.kill(s.proc.pid, signal.SIGTERM)
     assert wait_gone(s, STOP_WITHIN_S + 1.0) <= STOP_WITHIN_S
 
 

@@ -87,6 +87,12 @@ def run(args: argparse.Namespace) -> int:
             first = sandbox.loop.stats()
             time.sleep(args.seconds)
             steady = sandbox.loop.stats()
+            deadline = time.monotonic() + 10.0  # statistics arrive periodically: a fresh one
+            while steady.measured_at - first.measured_at < 0.95 * args.seconds:
+                if time.monotonic() > deadline:
+                    break
+                time.sleep(0.05)
+                steady = sandbox.loop.stats()
             elapsed = steady.measured_at - first.measured_at  # both stamped by the loop
             rate = (steady.steps - first.steps) / elapsed
             print(report(f"steady {args.seconds:g} s", steady))

@@ -66,7 +66,8 @@ def sample_targets(
     """``count`` seeded targets at ``radius[0] ≤ ‖x − x_0‖ ≤ radius[1]`` from the start.
 
     ``filtered``: attitude-reachable targets ``x(θ*)``, ``θ*`` uniform within the joint
-    limits shrunk by ``joint_margin`` [rad] (continuous joints: ±π), every arm link at
+    limits shrunk by ``joint_margin`` [rad] (at most a quarter of a range; continuous
+    joints: ±π), every arm link at
     least ``clearance`` [m] from the bus (coal distances). Unfiltered: uniform in the
     spherical shell, reachable or not (``theta`` is None).
     """
@@ -83,8 +84,11 @@ def sample_targets(
             r = (rng.uniform(r_lo**3, r_hi**3)) ** (1.0 / 3.0)  # uniform in volume
             out.append(ReachTarget(x0 + r * direction, None, float(r)))
         return out
-    lo = np.where(np.isfinite(robot.lower), robot.lower + joint_margin, -np.pi)
-    hi = np.where(np.isfinite(robot.upper), robot.upper - joint_margin, np.pi)
+    # the margin, or a quarter of a range narrower than twice the margin (a short
+    # prismatic joint)
+    margin = np.minimum(joint_margin, 0.25 * (robot.upper - robot.lower))
+    lo = np.where(np.isfinite(robot.lower), robot.lower + margin, -np.pi)
+    hi = np.where(np.isfinite(robot.upper), robot.upper - margin, np.pi)
     pairs = ClearancePairs(robot)
     body_pairs = np.array([j2 == 1 for _, j2 in pairs.pair_joints], dtype=bool)
     distance, witness = np.zeros(len(pairs.pairs)), np.zeros((len(pairs.pairs), 9))
