@@ -67,6 +67,19 @@ def test_reconfiguration_moves_inside_the_reaction_null_space(space_robot, near_
     assert moved > 0.05  # [rad/s]: a different motion, not the law alone again
 
 
+def test_biases_stay_inside_the_ranges_on_every_robot(robot):
+    """Drawn postures are finite, inside each bounded joint's central 80 % and within
+    1.5 rad of home (continuous joints: only the latter)."""
+    planner = Planner(robot)
+    theta0 = robot.theta(robot.q_home())
+    for bias in draw_biases(planner, robot.q_home(), 20, move=5.0, seed=2):
+        assert np.all(np.isfinite(bias.theta)) and 1.0 <= bias.release <= 3.0
+        assert np.all(np.abs(bias.theta - theta0) <= 1.5 + 1e-12)
+        bounded = np.isfinite(robot.lower)
+        mid, half = 0.5 * (robot.lower + robot.upper), 0.4 * (robot.upper - robot.lower)
+        assert np.all(np.abs(bias.theta - mid)[bounded] <= half[bounded] + 1e-12)
+
+
 def test_search_stops_at_the_law_when_it_succeeds(space_robot, near_target):
     planner, sim = Planner(space_robot), Simulator(space_robot)
     found = search_reach(planner, sim, space_robot.q_home(), near_target.p_world_ee,

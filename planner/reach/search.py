@@ -60,7 +60,10 @@ def draw_biases(
     rng = np.random.default_rng(seed)
     theta0 = planner.robot.theta(q0)
     lower, upper = planner.lower, planner.upper
-    mid, half = 0.5 * (lower + upper), 0.5 * RANGE_SHARE * (upper - lower)
+    bounded = np.isfinite(lower) & np.isfinite(upper)  # continuous joints: ± MAX_OFFSET
+    lower, upper = np.where(bounded, lower, 0.0), np.where(bounded, upper, 0.0)
+    mid = np.where(bounded, 0.5 * (lower + upper), theta0)
+    half = np.where(bounded, 0.5 * RANGE_SHARE * (upper - lower), MAX_OFFSET)
     lo = np.maximum(mid - half, theta0 - MAX_OFFSET)
     hi = np.minimum(mid + half, theta0 + MAX_OFFSET)
     hi = np.maximum(lo, hi)
