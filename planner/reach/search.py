@@ -22,6 +22,7 @@ winning schedule).
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
 from typing import NamedTuple
 
 import numpy as np
@@ -81,19 +82,25 @@ def search_reach(
     candidates: int = 8,
     seed: int = 0,
     first_success: bool = True,
+    progress: Callable[[int, int], None] | None = None,
 ) -> SearchResult:
     """The law alone, then up to ``candidates`` reconfigured reaches; the best one.
 
     ``first_success``: stop at the first candidate within 5 mm with the attitude held
-    (planned mode); otherwise run them all (the best end error wins).
+    (planned mode); otherwise run them all (the best end error wins). ``progress``:
+    called with (candidate about to run, candidates) before each (0: the law alone).
     """
     wall0 = time.perf_counter()
     kw = {"move": move, "hold": hold, "rate": rate}
+    if progress is not None:
+        progress(0, candidates)
     alone = run_reach(planner, sim, q0, p_target, **kw)
     best, best_i, best_bias = alone, 0, None
     tried = 1
     if not (first_success and _succeeded(alone)):
         for i, bias in enumerate(draw_biases(planner, q0, candidates, move, seed), start=1):
+            if progress is not None:
+                progress(i, candidates)
             result = run_reach(planner, sim, q0, p_target, **kw, posture=bias)
             tried += 1
             if _better(result, best):
