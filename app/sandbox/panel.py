@@ -24,6 +24,7 @@ from ..errors import AppError
 from ..loop.presets import PRESET_NAMES, check_preset
 from ..loop.validation import solver_names
 from .gate import ClientGate, finite_vector, matrix_from_rpy_deg, rpy_deg
+from .planned import PlannedReach, real_search
 from .publisher import Publisher
 from .roles import Roles
 from .scene import Scene, Shown
@@ -94,6 +95,8 @@ class SandboxGui:
         self._gone: set[int] = set()  # clients that left before their connect callback
         self.inbound: Any = None  # the InboundGate, once installed (its counters are shown)
         self.scene = Scene(server, robot, loop.snapshot)
+        self.planned = PlannedReach(loop, real_search(robot, loop.rate, getattr(loop, "h0", None)))
+        self.scene.on_ee_edit = lambda: self.planned.cancel("the target was dragged")
         self.scene.wire_gizmos(self.gate, loop, self.shown, self.last_edit)
         self._build_panel()
         self.publisher = Publisher(self, publish_rate)
@@ -149,6 +152,9 @@ class SandboxGui:
                 )
                 on(self.ee_position, self._on_ee_position)
                 on(self.ee_rpy, lambda event: self._on_rpy(event, "ee_rpy", "R_world_ee"))
+                self.plan_button = gui.add_button("Plan reach")
+                on(self.plan_button, self._on_plan_reach, "on_click")
+                self.plan_status = gui.add_markdown("Plan reach: idle")
             with gui.add_folder("Base attitude target"):
                 self.base_rpy = gui.add_vector3(
                     "Attitude rpy [°]", tuple(np.round(rpy_deg(t.R_world_base), 2)), step=1.0
@@ -205,6 +211,7 @@ class SandboxGui:
 
         with tabs.add_tab("Constraints"):
             gui.add_markdown(LEGEND)
+            self.plan_phase = gui.add_markdown("planned path: idle")
             self.constraint_list = gui.add_markdown("no active constraint")
 
         with tabs.add_tab("Plots"):
@@ -258,10 +265,17 @@ class SandboxGui:
         weight = 1.0 if self.pose_task.value else 0.0
         self.gate.command(event, self.loop.update_settings, ee_orientation_weight=weight)
 
+    def _on_plan_reach(self, event: viser.GuiEvent) -> None:
+        if self.gate.spectator(event):
+            return
+        self.gate.command(event, self.planned.request)
+
     def _on_run_button(self, event: viser.GuiEvent) -> None:
         if self.gate.spectator(event):
             return
         action = event.target.value
+        if action in ("Pause", "Step", "Reset") and self.gate.roles.may_drive(event.client_id):
+            self.planned.cancel(f"{action} pressed")
         actions = {
             "Pause": self.loop.pause,
             "Resume": self.loop.resume,
@@ -281,6 +295,7 @@ class SandboxGui:
             self.shown.forget("ee_position")
             return
         typed = np.array(event.target.value, dtype=float)
+        self.planned.cancel("a target was typed")
 
         def send() -> None:
             # Components the user did not touch keep their exact value (the field rounds).

@@ -104,6 +104,7 @@ class Publisher:
             self._clear.clear()
             self._trail.clear()
             self._history.clear()
+        gui.planned.tick(snap)  # a running plan's next command (cheap, never blocks)
         with gui.server.atomic():
             gui.scene.update(snap, gui.shown)
         if snap.result is not None:
@@ -176,7 +177,13 @@ class Publisher:
         planner_status = getattr(self.loop, "planner_status", None)
         if planner_status is not None:
             status += "\n\n" + planner_status()
+        phase = gui.planned.phase_text(snap.t)
+        if gui.planned.phase != "idle":
+            status += "\n\n" + phase
         shown.set("status", gui.status, "content", status)
+        plan_message = gui.planned.message or "idle"
+        shown.set("plan_status", gui.plan_status, "content", f"Plan reach: {plan_message}")
+        shown.set("plan_phase", gui.plan_phase, "content", plan_text(phase, gui.planned))
 
         # Numeric target fields follow the targets unless the user just typed in them.
         t = snap.targets
@@ -196,7 +203,8 @@ class Publisher:
         shown.set("algorithm", gui.algorithm, "value", snap.settings.solver)
         shown.set("joint_table", gui.joint_table, "content", joint_text(gui.robot, snap))
         shown.set("ghost", gui.ghost_status, "content", ghost_text(snap))
-        shown.set("teaching", gui.teaching, "content", teaching_text(snap))
+        teaching = teaching_text(snap) + "\n\n" + posture_text(gui.planned.posture_active)
+        shown.set("teaching", gui.teaching, "content", teaching)
         clients = len(gui.roles.clients)
         text = loop_text(stats, self.publish_rate, clients)
         if gui.inbound is not None:
@@ -301,6 +309,21 @@ def loop_text(st: LoopStats, publish_rate: float, clients: int) -> str:
     if st.behind:
         lines.insert(0, "⚠ **the control loop is behind real time**")
     return "\n\n".join(lines)
+
+
+def posture_text(active: bool) -> str:
+    """The posture task's line (Teaching and Constraints tabs)."""
+    if active:
+        return (
+            "**Posture task: active** (θ_ref of the planned path, secondary stage; "
+            "end-effector task off, base attitude still the strict primary task)"
+        )
+    return "Posture task: off"
+
+
+def plan_text(phase: str, planned: Any) -> str:
+    """The Constraints tab's planned-path block: what acts and the posture task."""
+    return f"**{phase}**\n\n{posture_text(planned.posture_active)}"
 
 
 def teaching_text(snap: Snapshot) -> str:

@@ -9,6 +9,7 @@ gizmos' drags become loop commands through the :class:`~.gate.ClientGate`.
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
 from typing import Any
 
 import numpy as np
@@ -82,6 +83,7 @@ class Scene:
         self.robot = robot
         self.dragging: dict[str, int | None] = {}  # gizmo key -> client id
         self.stale_drags: set[str] = set()  # gizmos dragged across a reset: ignored
+        self.on_ee_edit: Callable[[], None] | None = None  # called before a driver's ee drag
         server.initial_camera.position = CAMERA["position"]
         server.initial_camera.look_at = CAMERA["look_at"]
         server.initial_camera.up = CAMERA["up"]
@@ -191,6 +193,8 @@ class Scene:
                 position = finite_vector(gizmo.position, f"{key} gizmo position")
                 R = rotation_from_wxyz(gizmo.wxyz)
                 if key == "ee":
+                    if self.on_ee_edit is not None:
+                        self.on_ee_edit()
                     loop.update_targets(p_world_ee=position, R_world_ee=R)
                 elif key == "base":
                     loop.update_targets(R_world_base=R)
