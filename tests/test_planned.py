@@ -54,6 +54,9 @@ class FakeLoop:
     def update_targets(self, **fields: Any) -> None:
         self.commands.append(("targets", fields))
 
+    def resume(self) -> None:
+        self.commands.append(("resume", {}))
+
     def last(self, kind: str, key: str) -> Any:
         for k, fields in reversed(self.commands):
             if k == kind and key in fields:
@@ -83,14 +86,17 @@ def test_a_found_plan_reconfigures_then_reaches_then_ends() -> None:
     loop.at(2.0)
     pr = runner(loop, found(BIAS))
     pr.request()
-    assert pr.message == "plan found: reconfigure 1.0 s, then reach (2.0 mm predicted)"
+    assert pr.message == (
+        "plan found: reconfigure 1.0 s, then reach (2.0 mm predicted; law alone 47.0 mm)"
+    )
     assert pr.phase == planned.RECONFIGURING and pr.posture_active
     assert loop.last("settings", "ee_enabled") is False
     np.testing.assert_allclose(loop.last("targets", "theta_ref"), BIAS.theta)
     pr.tick(loop.at(2.6))
     assert pr.phase == planned.RECONFIGURING
     assert pr.phase_text(2.6) == (
-        "planned path: reconfiguring inside the reaction null space, 0.4 s left"
+        "planned path: reconfiguring inside the reaction null space, 0.4 s left · "
+        "posture task active (EE task off)"
     )
     pr.tick(loop.at(3.0))
     assert pr.phase == planned.REACHING and not pr.posture_active
@@ -174,10 +180,15 @@ def test_a_second_search_is_refused_and_a_cancelled_one_is_dropped() -> None:
     assert loop.commands == []  # the stale result started nothing
 
 
-def test_planning_while_paused_is_refused() -> None:
+def test_a_search_from_a_paused_loop_resumes_it_to_run_the_plan() -> None:
     loop = FakeLoop()
     loop.snapshot = loop.snap(0.0, paused=True)
     pr = runner(loop, found(BIAS))
-    with pytest.raises(AppError, match="paused"):
-        pr.request()
-    assert pr.phase == planned.IDLE and pr.calls == []  # type: ignore[attr-defined]
+    pr.request()
+    assert pr.phase == planned.RECONFIGURING
+    assert loop.commands[-1] == ("resume", {})  # after the plan's first commands
+    assert loop.last("settings", "ee_enabled") is False
+    loop.commands.clear()
+    pr = runner(loop, SearchResult(reach(43e-3), 2, BIAS, 9, reach(47e-3), 1.0))
+    pr.request()
+    assert pr.phase == planned.IDLE and loop.commands == []  # no plan: it stays paused

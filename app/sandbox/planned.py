@@ -4,8 +4,10 @@
 request snapshots the robot state and the end-effector target and runs
 :func:`planner.reach.search.search_reach` on a fresh planner and simulator (same
 settings and joint ranges as the live loop) in a thread of its own; one search at a
-time. A found plan is then executed through the loop's validated commands, driven by
-:meth:`tick` (the publisher's thread, simulated time of the snapshots):
+time. A search requested while the loop is paused plans from the frozen state (exact:
+the robot does not move meanwhile) and resumes the loop to run its outcome. A found
+plan is executed through the loop's validated commands, driven by :meth:`tick` (the
+publisher's thread, simulated time of the snapshots):
 
 - *reconfiguring*: the end-effector task off, ``theta_ref`` = the plan's posture (the
   posture task of the secondary stage; the attitude stays the strict primary task),
@@ -84,6 +86,7 @@ class PlannedReach:
         self._p0 = np.zeros(3)
         self._last_t = -np.inf
         self._goal_sent = False
+        self._resume = False  # the search started paused: resume to run its outcome
         self.thread: threading.Thread | None = None
 
     # ------------------------------------------------------------------ requests
@@ -94,9 +97,8 @@ class PlannedReach:
             if self.phase == SEARCHING:
                 raise AppError("a plan search is already running: wait for its result")
             snap = self.loop.snapshot
-            if snap.paused:
-                raise AppError("the loop is paused: press Resume before planning a reach")
             self._stop_plan_locked()
+            self._resume = bool(snap.paused)  # planned from a frozen state: run it after
             self.phase = SEARCHING
             self._generation += 1
             generation = self._generation
@@ -142,13 +144,18 @@ class PlannedReach:
                 )
             elif found.bias is None:
                 self.message = "law alone reaches: tracking directly"
+                if self._resume:
+                    self.loop.resume()
             else:
                 self.message = (
                     f"plan found: reconfigure {found.bias.release:.1f} s, then reach "
-                    f"({found.result.end_error * 1e3:.1f} mm predicted)"
+                    f"({found.result.end_error * 1e3:.1f} mm predicted; law alone "
+                    f"{found.law_alone.end_error * 1e3:.1f} mm)"
                 )
                 self._plan, self._goal = found, np.array(p_target, dtype=float)
                 self._start_locked()
+                if self._resume:
+                    self.loop.resume()
 
     # ------------------------------------------------------------------ execution
 
@@ -233,7 +240,8 @@ class PlannedReach:
             if phase == RECONFIGURING and plan is not None and plan.bias is not None:
                 left = max(0.0, plan.bias.release - (t - self._t0))
                 return (
-                    f"planned path: reconfiguring inside the reaction null space, {left:.1f} s left"
+                    "planned path: reconfiguring inside the reaction null space, "
+                    f"{left:.1f} s left · posture task active (EE task off)"
                 )
             if phase == REACHING:
                 return "planned path: reaching"

@@ -1,0 +1,117 @@
+"""Plan reach in headless Chromium against ``space-teleop serve`` (its own process group).
+
+Target 47 of ``sample_targets(default robot, 100, seed=0)``: with the loop paused at
+home, the target (rounded as the field shows it) is typed; the law alone would stop
+about 7 mm short of it at 250 Hz, a reconfigured reach ends within 5 mm
+(``search_reach``: candidate 3, about 1 mm predicted, checked headless). Everything is read
+from the page, as a person would.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import re
+import signal
+import subprocess
+import sys
+import time
+from collections.abc import Iterator
+
+import numpy as np
+import playwright.sync_api as playwright_sync
+import pytest
+
+from space_teleop.app.bench.browser import CHROMIUM, CHROMIUM_ARGS
+from space_teleop.app.sandbox.net import free_port
+from space_teleop.planner.model import RobotModel
+from space_teleop.planner.reach.targets import sample_targets
+
+TARGET = 47
+EE_ERROR = re.compile(r"ee error ([0-9.]+) mm")
+
+
+@pytest.fixture(scope="module")
+def served() -> Iterator[str]:
+    port = free_port()
+    env = dict(os.environ, PYTHONUNBUFFERED="1")
+    argv = [sys.executable, "-m", "space_teleop.app.cli", "serve", "--port", str(port)]
+    process = subprocess.Popen(
+        [*argv, "--rate", "250"], stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+        text=True, env=env, start_new_session=True,
+    )  # fmt: skip
+    try:
+        deadline, lines = time.monotonic() + 60.0, []
+        assert process.stdout is not None
+        while time.monotonic() < deadline:
+            line = process.stdout.readline()
+            if not line:
+                break
+            lines.append(line)
+            if "sandbox on http://127.0.0.1:" in line:
+                break
+        assert any(f"sandbox on http://127.0.0.1:{port}" in x for x in lines), "".join(lines)
+        yield f"http://127.0.0.1:{port}"
+        os.killpg(process.pid, signal.SIGINT)
+        assert process.wait(timeout=30) == 0
+    finally:  # the whole group, the spawned loop process included
+        with contextlib.suppress(ProcessLookupError):
+            os.killpg(process.pid, signal.SIGKILL)
+        process.wait(10)
+
+
+def ee_error_mm(page) -> float:
+    """The end-effector error of the Control tab's status line [mm]."""
+    text = page.get_by_text(EE_ERROR).first.inner_text()
+    match = EE_ERROR.search(text)
+    assert match is not None, text
+    return float(match.group(1))
+
+
+def test_plan_reach_reconfigures_then_reaches(served: str, space_robot: RobotModel) -> None:
+    goal = np.array(sample_targets(space_robot, 100, seed=0)[TARGET].p_world_ee)
+    with playwright_sync.sync_playwright() as pw:
+        browser = pw.chromium.launch(executable_path=CHROMIUM, args=CHROMIUM_ARGS)
+        try:
+            page = browser.new_page(viewport={"width": 800, "height": 700})
+            page.goto(served)
+            page.get_by_text("Role: driver").wait_for(timeout=30_000)
+            t0 = time.monotonic()
+            page.get_by_role("button", name="Pause").click()  # the whole target at once
+            page.get_by_text("⏸ paused").first.wait_for(timeout=10_000)
+            print(f"paused {time.monotonic() - t0:.1f} s", flush=True)
+            label = page.locator("label", has_text="Position [m]").first.get_attribute("for")
+            row = page.locator(f"[id='{label}']")
+            row = row.locator("xpath=ancestor::div[contains(@class,'mantine-Flex-root')][1]")
+            for k in range(3):
+                field = row.locator("input").nth(k)
+                field.fill(f"{goal[k]:.4f}")
+                field.press("Enter")
+            row.locator("input").nth(2).press("Tab")
+            print(f"typed {time.monotonic() - t0:.1f} s", flush=True)
+            time.sleep(1.0)  # the typed target reaches the (paused) loop
+            page.get_by_role("button", name="Plan reach").click()
+            page.get_by_text("plan found: reconfigure").first.wait_for(timeout=20_000)
+            print(f"plan found {time.monotonic() - t0:.1f} s", flush=True)
+            found = page.get_by_text("plan found: reconfigure").first.inner_text()
+            alone = re.search(r"law alone ([0-9.]+) mm", found)
+            assert alone is not None and float(alone.group(1)) > 5.0, found
+            page.get_by_text("reconfiguring inside the reaction null space").first.wait_for(
+                timeout=5_000
+            )
+            page.get_by_text("posture task active").first.wait_for(timeout=2_000)
+            print(f"reconfiguring {time.monotonic() - t0:.1f} s", flush=True)
+            page.get_by_text("planned path: reaching").first.wait_for(timeout=10_000)
+            print(f"reaching {time.monotonic() - t0:.1f} s", flush=True)
+            # While reaching, the target runs along a line from the end effector: the
+            # error that counts is the one once the target is the goal again (plan done).
+            page.get_by_text("plan done").first.wait_for(timeout=15_000)
+            print(f"plan done {time.monotonic() - t0:.1f} s", flush=True)
+            shown = [float(row.locator("input").nth(k).input_value()) for k in range(3)]
+            np.testing.assert_allclose(shown, goal, atol=2e-4)  # the target is the goal
+            error = ee_error_mm(page)
+            assert error < 5.0, f"ee error {error} mm after the planned reach"
+            page.get_by_role("tab", name="Teaching").click()
+            page.get_by_text("Posture task: off").first.wait_for(timeout=5_000)
+        finally:
+            browser.close()
