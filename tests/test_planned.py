@@ -117,17 +117,20 @@ def test_a_found_plan_reconfigures_then_reaches_then_ends() -> None:
     assert len(loop.commands) == count  # nothing more is sent
 
 
-@pytest.mark.parametrize("phase_time", [0.5, 1.5])
+@pytest.mark.parametrize("phase_time", [0.5, 2.0])  # reconfiguring, reaching
 def test_cancel_restores_the_ee_task_and_clears_theta_ref(phase_time: float) -> None:
     loop = FakeLoop()
     pr = runner(loop, found(BIAS))
     pr.request()
-    pr.tick(loop.at(phase_time))
+    for t in (0.5, 1.0, 2.0):  # reconfiguring; reaching from 1.0 s, mid-line at 2.0 s
+        if t <= phase_time:
+            pr.tick(loop.at(t))
     assert pr.cancel("Reset pressed")
     assert pr.phase == planned.IDLE and pr.message == "plan cancelled: Reset pressed"
     assert loop.last("settings", "ee_enabled") is True
     assert loop.last("targets", "theta_ref").size == 0
     assert loop.last("targets", "dtheta_ref").size == 0
+    np.testing.assert_array_equal(loop.last("targets", "v_ref_world_ee"), np.zeros(3))
     count = len(loop.commands)
     pr.tick(loop.at(phase_time + 0.5))
     assert len(loop.commands) == count  # the cancelled plan sends nothing more

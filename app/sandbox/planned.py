@@ -225,9 +225,11 @@ class PlannedReach:
         return True
 
     def _stop_plan_locked(self) -> None:
-        if self.phase in (RECONFIGURING, REACHING):
+        if self.phase in (RECONFIGURING, REACHING):  # the target holds where it is
             self.loop.update_settings(ee_enabled=True)
-            self.loop.update_targets(theta_ref=np.zeros(0), dtheta_ref=np.zeros(0))
+            self.loop.update_targets(
+                theta_ref=np.zeros(0), dtheta_ref=np.zeros(0), v_ref_world_ee=np.zeros(3)
+            )
         self._plan = None
         self._goal_sent = False
 
