@@ -108,7 +108,8 @@ def test_plan_reach_reconfigures_then_reaches(served: str, space_robot: RobotMod
             page.get_by_text("plan done").first.wait_for(timeout=15_000)
             print(f"plan done {time.monotonic() - t0:.1f} s", flush=True)
             shown = [float(row.locator("input").nth(k).input_value()) for k in range(3)]
-            np.testing.assert_allclose(shown, goal, atol=2e-4)  # the target is the goal
+            # the target is the goal (the field is rewritten when it moves by > 1 mm)
+            np.testing.assert_allclose(shown, goal, atol=1.1e-3)
             error = ee_error_mm(page)
             assert error < 5.0, f"ee error {error} mm after the planned reach"
             page.get_by_role("tab", name="Teaching").click()
