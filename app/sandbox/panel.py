@@ -152,7 +152,9 @@ class SandboxGui:
                 )
                 on(self.ee_position, self._on_ee_position)
                 on(self.ee_rpy, lambda event: self._on_rpy(event, "ee_rpy", "R_world_ee"))
-                self.plan_button = gui.add_button("Plan reach")
+                # A one-button group: the panel's inputs are of the kinds the
+                # inbound gate checks (no bare button, tests/test_access.py).
+                self.plan_button = gui.add_button_group("Planned path", ("Plan reach",))
                 on(self.plan_button, self._on_plan_reach, "on_click")
                 self.plan_status = gui.add_markdown("Plan reach: idle")
             with gui.add_folder("Base attitude target"):
@@ -267,6 +269,9 @@ class SandboxGui:
 
     def _on_plan_reach(self, event: viser.GuiEvent) -> None:
         if self.gate.spectator(event):
+            return
+        if event.target.value != "Plan reach":
+            self.gate.notify(event, "Rejected", f"unknown action {event.target.value!r}")
             return
         self.gate.command(event, self.planned.request)
 

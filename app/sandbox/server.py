@@ -164,6 +164,7 @@ class Sandbox:
         port)."""
         if self.gui is not None:
             self.gui.publisher.stop()
+            self.gui.planned.cancel("the server stops")  # a running search's result is dropped
             if self.server is not None and self.gui.show_stopped():
                 time.sleep(STOPPED_GRACE)
         self.loop.stop()
