@@ -1,4 +1,4 @@
-"""The sandbox's planned-reach state machine (app/sandbox/planned.py), no browser, no planner."""
+"""Planned reach (app/sandbox/planned.py): the state machine; the panel's cancel and refusal."""
 
 from __future__ import annotations
 
@@ -195,3 +195,104 @@ def test_a_search_from_a_paused_loop_resumes_it_to_run_the_plan() -> None:
     pr = runner(loop, SearchResult(reach(43e-3), 2, BIAS, 9, reach(47e-3), 1.0))
     pr.request()
     assert pr.phase == planned.IDLE and loop.commands == []  # no plan: it stays paused
+
+
+# ----------------------------------------------------------------------------- in the sandbox
+
+
+@pytest.fixture(scope="module")
+def sandbox(space_robot):
+    from fake_planner import in_process_sandbox
+
+    sb = in_process_sandbox(space_robot)
+    yield sb
+    sb.stop()
+
+
+def _plan_in(sandbox, search) -> PlannedReach:
+    """The sandbox's plan runner, with ``search`` instead of the real one."""
+    planned_reach = sandbox.gui.planned
+    planned_reach.search = search
+    return planned_reach
+
+
+def _button(sandbox, label: str):
+    for handle in sandbox.server.gui._gui_input_handle_from_uuid.values():
+        if getattr(handle._impl.props, "label", None) == label:
+            return handle
+    raise KeyError(label)
+
+
+def _acting(sandbox) -> bool:
+    snap = sandbox.loop.snapshot
+    return not snap.settings.ee_enabled and snap.targets.theta_ref.size == N
+
+
+def _restored(sandbox) -> bool:
+    snap = sandbox.loop.snapshot
+    return snap.settings.ee_enabled and snap.targets.theta_ref.size == 0
+
+
+LONG = PostureBias(np.linspace(-0.2, 0.2, N), 30.0)  # reconfigures for the whole test
+
+
+@pytest.mark.parametrize("how", ["Pause", "Reset", "drag"])
+def test_the_operator_cancels_a_running_plan(sandbox, how: str) -> None:
+    from viser import _messages
+    from ws_client import WsClient, wait_until
+
+    pr = _plan_in(sandbox, lambda *args: found(LONG))
+    with WsClient(sandbox.port) as ws:
+        wait_until(lambda: sandbox.roles.clients, what="the client")
+        sandbox.loop.resume()
+        wait_until(lambda: not sandbox.loop.snapshot.paused, what="running")
+        pr.background = False
+        try:
+            pr.request()
+        finally:
+            pr.background = True
+        assert pr.phase == planned.RECONFIGURING
+        wait_until(lambda: _acting(sandbox), what="the plan's commands in the loop")
+        if how == "drag":
+            p = sandbox.loop.snapshot.targets.p_world_ee
+            ws.drag("/targets/ee", [tuple(p + [0.0, 0.0, 0.01])])
+        else:
+            uuid = _button(sandbox, "Run")._impl.uuid
+            ws.send(_messages.GuiUpdateMessage(uuid, {"value": how}))
+        wait_until(lambda: pr.phase == planned.IDLE, what="the plan cancelled")
+        wait_until(lambda: _restored(sandbox), what="ee task back, theta_ref cleared")
+        assert pr.message.startswith("plan cancelled")
+
+
+def test_a_second_click_while_searching_is_refused_with_a_notification(sandbox) -> None:
+    from viser import _messages
+    from ws_client import WsClient, wait_until
+
+    started, release = threading.Event(), threading.Event()
+
+    def search(*args):
+        started.set()
+        release.wait(10.0)
+        return found(None, error=1e-3, alone=1e-3)
+
+    pr = _plan_in(sandbox, search)
+    with WsClient(sandbox.port) as ws:
+        wait_until(lambda: sandbox.roles.clients, what="the client")
+        client_id = max(sandbox.roles.clients)
+        uuid = _button(sandbox, "Planned path")._impl.uuid
+        ws.send(_messages.GuiUpdateMessage(uuid, {"value": "Plan reach"}))
+        assert started.wait(10.0)
+        ws.send(_messages.GuiUpdateMessage(uuid, {"value": "Plan reach"}))
+        try:
+            wait_until(
+                lambda: any(
+                    cid == client_id and "already running" in body
+                    for cid, _, body in sandbox.gui.notifications
+                ),
+                what="the refusal",
+            )
+        finally:
+            release.set()
+        assert pr.thread is not None
+        pr.thread.join(10.0)
+        assert pr.message == "law alone reaches: tracking directly"
