@@ -1,9 +1,9 @@
 """Plan reach in headless Chromium against ``space-teleop serve`` (its own process group).
 
 Target 47 of ``sample_targets(default robot, 100, seed=0)``: with the loop paused at
-home, the target (rounded as the field shows it) is typed; the law alone would stop
-about 7 mm short of it at 250 Hz, a reconfigured reach ends within 5 mm
-(``search_reach``: candidate 3, about 1 mm predicted, checked headless). Everything is read
+home, the target (rounded as the field shows it) is typed; at 250 Hz the law alone
+would stop 6.7 mm short of it, a reconfigured reach (``search_reach``: candidate 3,
+2.3 s of reconfiguration) ends 1.0 mm from it, checked headless. Everything is read
 from the page, as a person would.
 """
 
@@ -24,10 +24,10 @@ import pytest
 
 from space_teleop.app.bench.browser import CHROMIUM, CHROMIUM_ARGS
 from space_teleop.app.sandbox.net import free_port
-from space_teleop.planner.model import RobotModel
-from space_teleop.planner.reach.targets import sample_targets
 
-TARGET = 47
+# Target 47 of sample_targets(default robot, 100, seed=0), as the field shows it (4
+# decimals): the point the premise below was checked on, whatever the sampler does later.
+GOAL = np.array([2.9414, 0.3606, 0.7506])
 EE_ERROR = re.compile(r"ee error ([0-9.]+) mm")
 
 
@@ -68,8 +68,8 @@ def ee_error_mm(page) -> float:
     return float(match.group(1))
 
 
-def test_plan_reach_reconfigures_then_reaches(served: str, space_robot: RobotModel) -> None:
-    goal = np.array(sample_targets(space_robot, 100, seed=0)[TARGET].p_world_ee)
+def test_plan_reach_reconfigures_then_reaches(served: str) -> None:
+    goal = GOAL
     with playwright_sync.sync_playwright() as pw:
         browser = pw.chromium.launch(executable_path=CHROMIUM, args=CHROMIUM_ARGS)
         try:
