@@ -276,7 +276,7 @@ def test_huge_messages_cost_neither_memory_nor_log(sandbox, caplog):
 
 
 def test_flood_costs_the_sender_not_the_loop_or_the_watchers(space_robot, caplog):
-    """Issue 16 item 6: 5 000 target updates/s for 3 s from one client; the loop runs
+    """Issue 16 item 6: 10 000 target updates at up to 5 000/s from one client; the loop runs
     in its own process at 1 kHz, a watcher counts its frames."""
     caplog.set_level(logging.WARNING)
     from fake_planner import fake_factory
@@ -294,8 +294,8 @@ def test_flood_costs_the_sender_not_the_loop_or_the_watchers(space_robot, caplog
             p0 = sb.loop.snapshot.targets.p_world_ee.copy()
             frames0, t0 = watcher.received, time.monotonic()
             sent, last = 0, p0
-            while time.monotonic() - t0 < 3.0:
-                for _ in range(50):
+            while sent < 10_000:  # 2 s at the target rate; a loaded machine's test
+                for _ in range(50):  # client may send slower: the count makes the flood
                     sent += 1
                     last = p0 + [0.0, 0.1 * math.sin(sent * 1e-3), 0.0]
                     _pose(flooder, "/targets/ee", [float(v) for v in last])
@@ -314,7 +314,7 @@ def test_flood_costs_the_sender_not_the_loop_or_the_watchers(space_robot, caplog
                 timeout=10.0,
                 what="the flood's last target applied",
             )
-        assert sent >= 10_000 and paused_after < 1.0
+        assert paused_after < 1.0
         assert fps >= 10.0, f"watcher got {fps:.1f} frames/s"
         assert stats.max_stall_ms < 100.0, stats
         assert sb.inbound.coalesced + sb.inbound.dropped > sent // 2
