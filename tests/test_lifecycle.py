@@ -234,9 +234,7 @@ def test_cold_start_answers_at_once_then_the_compiled_path_takes_over(served, tm
         wait_until(lambda: watcher.received > 20, 10.0, what="published frames")
     assert any((tmp_path / "cache").glob("kernels-*")), "the compile uses the fresh cache"
     wait_until(lambda: "compiled planner active" in s.log, 400.0, what=s.log[-2000:])
-    wait_until(
-        lambda: not any(p in interpreted for p, _ in s.processes()), 10.0, what="handover"
-    )
+    wait_until(lambda: not any(p in interpreted for p, _ in s.processes()), 10.0, what="handover")
     with WsClient(s.port) as watcher:  # the compiled loop publishes
         wait_until(lambda: watcher.received > 20, 10.0, what="frames after the handover")
     assert "Traceback" not in s.log

@@ -45,6 +45,17 @@ def test_ray_runs_the_same_episodes(tmp_path: Path):
         assert a[key]["max_attitude_error_deg"] == b[key]["max_attitude_error_deg"]
 
 
+def test_sweep_on_another_robot(tmp_path: Path):
+    """``--robot`` (six joints, a prismatic one): the JSON records the robot's options."""
+    data = Path(__file__).parent / "data"
+    robot = ["--robot", str(data / "six_dof" / "six_dof.urdf"), "--ee-frame", "tool",
+             "--package-dir", str(data)]  # fmt: skip
+    out = tmp_path / "six"
+    assert main([*TINY, *robot, "--workers", "1", "--out", str(out)]) == 0
+    assert len(_episodes(out)) == 6
+    assert "six_dof.urdf" in (out / "sweep.json").read_text()
+
+
 def test_bad_solver_is_a_clear_error(tmp_path: Path, capsys):
     assert main(["sweep", "--solvers", "magic", "--out", str(tmp_path / "x")]) == 2
     assert "magic" in capsys.readouterr().err

@@ -355,7 +355,7 @@ def run(args: argparse.Namespace) -> int:
         "prioritised": sorted(PRIORITISED & set(solvers)),
         "wall_time_s": wall,
     }  # fmt: skip
-    (tmp / "sweep.json").write_text(json.dumps(record, indent=1))
+    (tmp / "sweep.json").write_text(json.dumps(record, indent=1, default=str))  # paths
     text = markdown(summary, header)
     if ceiling is not None:
         text += (
