@@ -75,9 +75,9 @@ def test_biases_stay_inside_the_ranges_on_every_robot(robot):
     for bias in draw_biases(planner, robot.q_home(), 20, move=5.0, seed=2):
         assert np.all(np.isfinite(bias.theta)) and 1.0 <= bias.release <= 3.0
         assert np.all(np.abs(bias.theta - theta0) <= 1.5 + 1e-12)
-        bounded = np.isfinite(robot.lower)
-        mid, half = 0.5 * (robot.lower + robot.upper), 0.4 * (robot.upper - robot.lower)
-        assert np.all(np.abs(bias.theta - mid)[bounded] <= half[bounded] + 1e-12)
+        b = np.isfinite(robot.lower)
+        mid, half = 0.5 * (robot.lower[b] + robot.upper[b]), 0.4 * (robot.upper[b] - robot.lower[b])
+        assert np.all(np.abs(bias.theta[b] - mid) <= half + 1e-12)
 
 
 def test_search_stops_at_the_law_when_it_succeeds(space_robot, near_target):
