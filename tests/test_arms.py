@@ -7,18 +7,14 @@ the package; without it they fail, they are not skipped).
 
 from __future__ import annotations
 
-import contextlib
 import json
-import os
-import signal
-import subprocess
-import sys
 import time
 import urllib.request
 from pathlib import Path
 
 import numpy as np
 import pytest
+from serve_process import serve_process
 from test_simulate import midpoint_differences
 
 from space_teleop.app.cli import main
@@ -172,33 +168,12 @@ def test_simulate_arm_panda_conserves_momentum_in_its_trace(tmp_path, panda_on_b
 def test_serve_arm_panda(tmp_path):
     """``space-teleop serve --arm panda`` starts (a real process, its own group), serves
     the page on 127.0.0.1 and stops on SIGINT."""
-    port = free_port()
-    env = dict(os.environ, PYTHONUNBUFFERED="1")
-    argv = [sys.executable, "-m", "space_teleop.app.cli", "serve", "--arm", "panda"]
-    process = subprocess.Popen(
-        [*argv, "--port", str(port), "--rate", "250"],
-        stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, env=env,
-        start_new_session=True,
-    )  # fmt: skip
-    try:
-        deadline, lines = time.monotonic() + 120.0, []
-        assert process.stdout is not None
-        while time.monotonic() < deadline:
-            line = process.stdout.readline()
-            if not line:
-                break
-            lines.append(line)
-            if "sandbox on http://127.0.0.1:" in line:
-                break
-        assert any(f"sandbox on http://127.0.0.1:{port}" in x for x in lines), "".join(lines)
-        with urllib.request.urlopen(f"http://127.0.0.1:{port}/", timeout=10) as response:
-            assert response.status == 200 and b"<html" in response.read().lower()
-        os.killpg(process.pid, signal.SIGINT)
-        assert process.wait(timeout=60) == 0  # the loop process stops first (a loaded CI)
-    finally:  # the whole group, the spawned loop process included, even if serve exited
-        with contextlib.suppress(ProcessLookupError):
-            os.killpg(process.pid, signal.SIGKILL)
-        process.wait(10)
+    # the loop process stops first: 60 s to stop on a loaded CI
+    with (
+        serve_process(["--arm", "panda", "--rate", "250"], 120.0, 60.0) as url,
+        urllib.request.urlopen(f"{url}/", timeout=10) as response,
+    ):
+        assert response.status == 200 and b"<html" in response.read().lower()
 
 
 def test_browser_renders_the_panda(panda_on_bus):

@@ -9,21 +9,16 @@ from the page, as a person would.
 
 from __future__ import annotations
 
-import contextlib
-import os
 import re
-import signal
-import subprocess
-import sys
 import time
 from collections.abc import Iterator
 
 import numpy as np
 import playwright.sync_api as playwright_sync
 import pytest
+from serve_process import serve_process
 
 from space_teleop.app.bench.browser import CHROMIUM, CHROMIUM_ARGS
-from space_teleop.app.sandbox.net import free_port
 
 # Target 47 of sample_targets(default robot, 100, seed=0), as the field shows it (4
 # decimals): the point the premise below was checked on, whatever the sampler does later.
@@ -33,31 +28,8 @@ EE_ERROR = re.compile(r"ee error ([0-9.]+) mm")
 
 @pytest.fixture(scope="module")
 def served() -> Iterator[str]:
-    port = free_port()
-    env = dict(os.environ, PYTHONUNBUFFERED="1")
-    argv = [sys.executable, "-m", "space_teleop.app.cli", "serve", "--port", str(port)]
-    process = subprocess.Popen(
-        [*argv, "--rate", "250"], stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
-        text=True, env=env, start_new_session=True,
-    )  # fmt: skip
-    try:
-        deadline, lines = time.monotonic() + 60.0, []
-        assert process.stdout is not None
-        while time.monotonic() < deadline:
-            line = process.stdout.readline()
-            if not line:
-                break
-            lines.append(line)
-            if "sandbox on http://127.0.0.1:" in line:
-                break
-        assert any(f"sandbox on http://127.0.0.1:{port}" in x for x in lines), "".join(lines)
-        yield f"http://127.0.0.1:{port}"
-        os.killpg(process.pid, signal.SIGINT)
-        assert process.wait(timeout=30) == 0
-    finally:  # the whole group, the spawned loop process included
-        with contextlib.suppress(ProcessLookupError):
-            os.killpg(process.pid, signal.SIGKILL)
-        process.wait(10)
+    with serve_process(["--rate", "250"], 60.0, 30.0) as url:
+        yield url
 
 
 def ee_error_mm(page) -> float:
