@@ -13,7 +13,7 @@ robot with :func:`load_robot`:
   an arm's URDF): the arm mounted on a generated satellite bus
   (:func:`planner.robots.mount_arm`), sized by ``--bus-size``, ``--bus-mass``,
   ``--mount-point``;
-- ``--robot URDF``: a whole free-floating robot from its URDF (:func:`planner.model.from_urdf`).
+- ``--robot URDF``: a whole free-floating robot from its URDF (:func:`planner.loader.from_urdf`).
 
 ``--package-dir``, ``--srdf``, ``--home-state``, ``--lock`` and ``--ee-frame`` apply to
 both. ``--rate``, ``--algorithm`` and ``--duration`` are defined here too.
@@ -26,7 +26,8 @@ import importlib
 import math
 from pathlib import Path
 
-from space_teleop.planner.model import RobotModel, default_robot, from_urdf
+from space_teleop.planner.loader import default_robot, from_urdf
+from space_teleop.planner.model import RobotModel
 
 from .errors import AppError, check_regular_file
 

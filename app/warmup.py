@@ -22,7 +22,7 @@ def prepare_kernels() -> None:
     global _ready
     if _ready:
         return
-    from space_teleop.planner.planner import warm_up
+    from space_teleop.planner.warmup import warm_up
 
     done = threading.Event()
     told = threading.Event()

@@ -22,7 +22,8 @@ from .errors import (
     SpaceTeleopError,
     UnknownSolver,
 )
-from .model import RobotModel, default_robot, from_urdf
+from .loader import default_robot, from_urdf
+from .model import RobotModel
 from .planner import SOLVER_NAMES, Planner, TeachingInfo
 from .simulator import Simulator
 from .solvers import PRIORITISED

@@ -43,20 +43,10 @@ import numpy as np
 
 from .cache import cache_dir
 from .errors import InvalidMount, RobotDescriptionNotInstalled, UnknownArm
-from .model import (
-    LoadSpec,
-    RobotModel,
-    _check_structure,
-    _home_values,
-    _lock_joints,
-    _parse_urdf,
-    _pick_state,
-    _plain,
-    _root_link,
-    from_urdf,
-    package_search_dirs,
-    read_srdf,
-)
+from .loader import from_urdf, home_values, lock_joints
+from .model import LoadSpec, RobotModel
+from .packages import package_search_dirs
+from .urdf_xml import check_structure, parse_urdf, pick_state, plain, read_srdf, root_link
 
 ROBOT_DATA_PACKAGE = "example-robot-data"  # folder name in share/ and in package:// URIs
 INSTALL_HINT = 'pip install "space-teleop[robots]"  (or: pip install example-robot-data)'
@@ -314,7 +304,7 @@ def mounted_urdf(
         robot.append(el)
     joint = ET.SubElement(robot, "joint", name=MOUNT_JOINT, type="fixed")
     ET.SubElement(joint, "parent", link=BUS_LINK)
-    ET.SubElement(joint, "child", link=_root_link(arm_root))
+    ET.SubElement(joint, "child", link=root_link(arm_root))
     ET.SubElement(joint, "origin", xyz=_fmt(mount_point), rpy=_fmt(mount_rpy))
     materials = {e.get("name") for e in bus_parts if e.tag == "material"}
     for el in arm_root:
@@ -395,7 +385,7 @@ def mount_arm(
     ``ee_frame``, ``home`` (joint values, over the SRDF state), ``home_state``, ``srdf``
     and ``lock`` (joints fixed at their home value, default: the catalogue's gripper
     joints) override the catalogue. The arm's URDF is used unchanged apart from the
-    locked joints; ``package_dirs`` as in :func:`.model.from_urdf`.
+    locked joints; ``package_dirs`` as in :func:`.loader.from_urdf`.
     """
     bus = BusSpec(float(bus_size), float(bus_mass), bool(panels), float(panel_density))
     point = _vector((0.5 * bus.size, 0.0, 0.0) if mount_point is None else mount_point, "mount")
@@ -421,13 +411,13 @@ def mount_arm(
     )
     lock_spec = entry.lock if lock is None else lock
 
-    root = _parse_urdf(urdf_path)
-    _check_structure(root, urdf_path)
+    root = parse_urdf(urdf_path)
+    check_structure(root, urdf_path)
     srdf_info = read_srdf(srdf_path) if srdf_path is not None else None
-    state = _pick_state(srdf_info, home_state) if srdf_info is not None else None
+    state = pick_state(srdf_info, home_state) if srdf_info is not None else None
     joint_els = {j.get("name", ""): j for j in root.findall("joint")}
-    values = _home_values(urdf_path, srdf_info, state, overrides, joint_els, notices)
-    locked = _lock_joints(root, joint_els, lock_spec, values, "auto", notices)
+    values = home_values(urdf_path, srdf_info, state, overrides, joint_els, notices)
+    locked = lock_joints(root, joint_els, lock_spec, values, "auto", notices)
 
     pkg_dirs = [Path(d).expanduser().resolve() for d in package_dirs]
     if _relative_meshes_as_packages(root, urdf_path.parent):
@@ -451,7 +441,7 @@ def mount_arm(
     robot.spec = LoadSpec(
         "arm",
         tuple(
-            (k, _plain(v))
+            (k, plain(v))
             for k, v in (
                 ("arm", str(arm)),
                 ("bus_size", bus.size),
@@ -464,7 +454,7 @@ def mount_arm(
                 ("home", dict(home or {})),
                 ("home_state", home_state),
                 ("srdf", srdf),
-                ("lock", None if lock is None else _plain(lock)),
+                ("lock", None if lock is None else plain(lock)),
                 ("package_dirs", tuple(Path(d) for d in package_dirs)),
                 ("out_dir", out_dir),
             )
@@ -489,3 +479,13 @@ def bus_properties(bus: BusSpec) -> tuple[float, np.ndarray, np.ndarray]:
         d = c - com
         inertia += i_c + m * (float(d @ d) * np.eye(3) - np.outer(d, d))
     return mass, com, inertia
+
+
+def load(spec: LoadSpec) -> RobotModel:
+    """Build the robot a :class:`~.model.LoadSpec` describes (e.g. in a loop process)."""
+    kwargs = dict(spec.args)
+    if spec.loader == "urdf":
+        return from_urdf(**kwargs)
+    if spec.loader == "arm":
+        return mount_arm(**kwargs)
+    raise ValueError(f"unknown robot loader {spec.loader!r}")

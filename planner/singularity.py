@@ -143,7 +143,7 @@ def main() -> None:
     any robot)."""
     from space_teleop.urdf import DEFAULT_URDF_DIR
 
-    from .model import default_robot
+    from .loader import default_robot
 
     robot = default_robot()
     theta = find_algorithmic_singularity(robot)

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 from hypothesis import settings
 
-from space_teleop.planner.model import RobotModel, default_robot, from_urdf
+from space_teleop.planner import RobotModel, default_robot, from_urdf
 
 # No per-example deadline: the first call of a kernel loads it from numba's cache
 # (tenths of a second), and the machines are shared; examples stay bounded by count.
@@ -85,6 +85,6 @@ def pytest_sessionstart(session: pytest.Session) -> None:
 
     Later tests start subprocesses that would otherwise all compile at the same time.
     """
-    from space_teleop.planner.planner import warm_up
+    from space_teleop.planner.warmup import warm_up
 
     warm_up()

@@ -20,7 +20,13 @@ from test_simulate import midpoint_differences
 from space_teleop.app.cli import main
 from space_teleop.app.headless.trace import read_csv
 from space_teleop.app.sandbox.net import free_port
-from space_teleop.app.scenarios import BUILTIN, ScenarioError, load_scenario
+from space_teleop.app.scenarios import (
+    BUILTIN,
+    ScenarioError,
+    check_robot,
+    fit_to_robot,
+    load_scenario,
+)
 from space_teleop.app.scenarios.fit import (
     SINGULAR_RATIO_TOL,
     near_body_theta,
@@ -28,7 +34,7 @@ from space_teleop.app.scenarios.fit import (
     singular_path_file,
     singular_path_for,
 )
-from space_teleop.planner.model import default_robot
+from space_teleop.planner import default_robot
 from space_teleop.planner.planner import Planner
 from space_teleop.planner.robots import mount_arm
 from space_teleop.planner.singularity import measures
@@ -63,8 +69,8 @@ def test_builtins_fit_the_panda(panda_on_bus, space_robot):
     assert 0.3 < scale < 0.4  # the Panda's 1.09 m against the default robot's 3.1 m
     for name in BUILTIN:
         scenario = load_scenario(name)
-        scenario.check_robot(panda_on_bus)
-        fitted, same = scenario.for_robot(panda_on_bus), scenario.for_robot(space_robot)
+        check_robot(scenario, panda_on_bus)
+        fitted, same = fit_to_robot(scenario, panda_on_bus), fit_to_robot(scenario, space_robot)
         if fitted is not scenario:  # nothing to fit (singularity): the scenario itself
             assert fitted.robot == "panda" and same.robot == "space_robot"
         assert same.segments is scenario.segments  # the default robot's: unchanged
@@ -77,14 +83,14 @@ def test_builtins_fit_the_panda(panda_on_bus, space_robot):
                     original.params["angle"] * coupling / 0.30628115778975473, rel=1e-12
                 )
     limits = load_scenario("joint-limits")
-    ranges = limits.for_robot(panda_on_bus).joint_ranges
+    ranges = fit_to_robot(limits, panda_on_bus).joint_ranges
     assert {c.joint for c in ranges} == set(panda_on_bus.joint_names)
     home = dict(zip(panda_on_bus.joint_names, panda_on_bus.q_home_theta, strict=True))
     for c in ranges:
         if c.range_rad is not None:
             lo, hi = c.range_rad
             assert lo <= home[c.joint] <= hi and hi - lo <= np.radians(50) + 1e-12
-    assert limits.for_robot(space_robot).joint_ranges == limits.variants["space_robot"][1]
+    assert fit_to_robot(limits, space_robot).joint_ranges == limits.variants["space_robot"][1]
 
 
 def test_near_body_start_is_inside_the_clearance_buffer(panda_on_bus):

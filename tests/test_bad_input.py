@@ -317,7 +317,7 @@ def sandbox(space_robot_module):
 
 @pytest.fixture(scope="module")
 def space_robot_module():
-    from space_teleop.planner.model import default_robot
+    from space_teleop.planner import default_robot
 
     return default_robot()
 

@@ -26,7 +26,7 @@ def test_console_script_from_another_directory(tmp_path):
     proc = _run([exe, "--help"], tmp_path)
     assert proc.returncode == 0 and "serve" in proc.stdout
     code = (
-        "from space_teleop.planner.model import default_robot; r = default_robot(); "
+        "from space_teleop.planner import default_robot; r = default_robot(); "
         "print(r.n, r.urdf_path.is_file(), r.ee_frame)"
     )
     proc = _run([sys.executable, "-c", code], tmp_path)

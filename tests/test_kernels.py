@@ -336,15 +336,15 @@ def test_gjk_and_coal_give_the_same_commands(space_robot):
     1e-4 rad/s (0.025 % of the smallest speed limit; measured 4.6e-5 over 6 s). The
     difference is coal's: its witness points on curved surfaces are off by ~1e-5 m at
     its 1e-10 gap (tightening GJK's own tolerance to 1e-12 does not reduce it)."""
-    from space_teleop.app.scenarios import load_scenario
+    from space_teleop.app.scenarios import TargetProgram, initial_theta, load_scenario
 
     robot = space_robot
     scenario = load_scenario("clearance-wander")
     settings = scenario.planner_settings("hybrid")
     with_gjk = Planner(robot, settings)
     with_coal = Planner(robot, scenario.planner_settings("hybrid"), use_gjk=False)
-    q = robot.configuration(scenario.initial_theta(robot))
-    program, start = scenario.motion(robot), with_coal.default_targets(q)
+    q = robot.configuration(initial_theta(scenario, robot))
+    program, start = TargetProgram(scenario, robot), with_coal.default_targets(q)
     sim = Simulator(robot)
     active = 0
     for k in range(3000):

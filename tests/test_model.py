@@ -10,8 +10,8 @@ import pytest
 import yourdfpy
 from conftest import DATA, SIX_DOF_URDF, random_theta
 
-from space_teleop.planner import errors
-from space_teleop.planner.model import from_urdf, resolve_mesh_path
+from space_teleop.planner import errors, from_urdf, robots
+from space_teleop.planner.packages import resolve_mesh_path
 
 INERTIAL = (
     '<inertial><mass value="{m}"/>'
@@ -274,7 +274,7 @@ def _assert_poses_match_yourdfpy(robot, path: Path, theta: np.ndarray) -> None:
 
 
 def test_mimic_joint_is_followed(tmp_path):
-    from space_teleop.planner.model import pinocchio_follows_mimic
+    from space_teleop.planner.urdf_xml import pinocchio_follows_mimic
 
     assert pinocchio_follows_mimic()  # pin >= 3.4: the branch below is the one that runs
     path = _write(tmp_path, _mimic_urdf())
@@ -399,11 +399,11 @@ def _package_tree(tmp_path: Path) -> tuple[Path, Path]:
 @pytest.fixture
 def no_package_env(monkeypatch):
     """No ROS variables and no installed share folder: only what a test sets."""
-    from space_teleop.planner import model as model_module
+    from space_teleop.planner import packages as packages_module
 
     monkeypatch.delenv("ROS_PACKAGE_PATH", raising=False)
     monkeypatch.delenv("AMENT_PREFIX_PATH", raising=False)
-    monkeypatch.setattr(model_module, "installed_share_dirs", lambda: ())
+    monkeypatch.setattr(packages_module, "installed_share_dirs", lambda: ())
     return monkeypatch
 
 
@@ -462,7 +462,7 @@ def test_load_spec_rebuilds_the_same_robot(tmp_path):
     srdf = tmp_path / "robot.srdf"
     srdf.write_text(SRDF.format(j2=0.75))
     robot = from_urdf(_write(tmp_path, _mimic_urdf()), srdf=srdf, lock=["j1"])
-    again = pickle.loads(pickle.dumps(robot.spec)).load()
+    again = robots.load(pickle.loads(pickle.dumps(robot.spec)))
     assert again.joint_names == robot.joint_names == ["j2"]
     assert again.locked_joints == robot.locked_joints == (("j1", 0.25),)
     np.testing.assert_array_equal(again.q_home_theta, robot.q_home_theta)

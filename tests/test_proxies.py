@@ -9,8 +9,7 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from space_teleop.planner import proxies
-from space_teleop.planner.model import from_urdf
+from space_teleop.planner import from_urdf, proxies
 from space_teleop.planner.proxies import (
     RADIUS_SLACK,
     capsule_distances,

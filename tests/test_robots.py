@@ -20,16 +20,17 @@ import test_model
 import yourdfpy
 from conftest import SmoothMotion, random_theta
 
-from space_teleop.planner import Planner, Simulator, errors
+from space_teleop.planner import Planner, Simulator, errors, from_urdf
 from space_teleop.planner.errors import UnsupportedJoint
 from space_teleop.planner.kinematics import centroidal_momentum, momentum_scale
-from space_teleop.planner.model import from_urdf, installed_share_dirs
+from space_teleop.planner.packages import installed_share_dirs
 from space_teleop.planner.robots import (
     ARMS,
     BUS_LINK,
     BusSpec,
     available_arms,
     bus_properties,
+    load,
     mount_arm,
     robot_data_dir,
 )
@@ -397,7 +398,7 @@ def test_every_catalogued_arm_mounts_with_a_usable_home():
 
 
 def test_mounted_spec_rebuilds_the_same_robot(mounted_panda):
-    again = pickle.loads(pickle.dumps(mounted_panda.spec)).load()
+    again = load(pickle.loads(pickle.dumps(mounted_panda.spec)))
     assert again.urdf_path == mounted_panda.urdf_path  # same cached file
     assert again.joint_names == mounted_panda.joint_names
     np.testing.assert_array_equal(again.q_home_theta, mounted_panda.q_home_theta)

@@ -12,6 +12,8 @@ from space_teleop.app.scenarios import (
     BUILTIN,
     ScenarioError,
     TargetProgram,
+    check_robot,
+    initial_theta,
     load_builtins,
     load_scenario,
     parse_scenario,
@@ -34,7 +36,7 @@ def test_builtins_load_and_fit_the_default_robot(space_robot):
     scenarios = load_builtins()
     assert [s.name for s in scenarios] == list(BUILTIN)
     for s in scenarios:
-        s.check_robot(space_robot)
+        check_robot(s, space_robot)
         assert s.description
     assert load_scenario("4").name == "singularity"
 
@@ -82,13 +84,13 @@ def test_bad_fields_are_named(edit, message):
 def test_robot_dependent_fields(space_robot):
     raw = dict(GOOD, joint_ranges=[{"t": 0, "joint": "elbow", "range_deg": [0, 10]}])
     with pytest.raises(ScenarioError, match=r"joint_ranges\[0\]\.joint: unknown joint 'elbow'"):
-        parse_scenario(raw, "x.json").check_robot(space_robot)
+        check_robot(parse_scenario(raw, "x.json"), space_robot)
     raw = dict(GOOD, joint_ranges=[{"t": 0, "joint": "joint4", "range_deg": [-90, 10]}])
     with pytest.raises(ScenarioError, match=r"range_deg: .* outside joint4's URDF limits"):
-        parse_scenario(raw, "x.json").check_robot(space_robot)
+        check_robot(parse_scenario(raw, "x.json"), space_robot)
     raw = dict(GOOD, initial_joints_deg=[0, 0, 0])
     with pytest.raises(ScenarioError, match="initial_joints_deg: 3 angles"):
-        parse_scenario(raw, "x.json").check_robot(space_robot)
+        check_robot(parse_scenario(raw, "x.json"), space_robot)
 
 
 def test_file_errors(tmp_path):
@@ -107,7 +109,7 @@ def test_file_errors(tmp_path):
 def test_programs_are_continuous_and_velocity_consistent(space_robot, name):
     """Targets move continuously and v_ref is the derivative of the target position."""
     scenario = load_scenario(name)
-    q = space_robot.configuration(scenario.initial_theta(space_robot))
+    q = space_robot.configuration(initial_theta(scenario, space_robot))
     start = Planner(space_robot).default_targets(q)
     program = TargetProgram(scenario, space_robot)
     h = 1e-4
@@ -128,8 +130,8 @@ def test_program_table_is_pointwise(space_robot, name):
     (segment boundaries, holds before/after segments and the end included)."""
 
     scenario = load_scenario(name)
-    program = scenario.motion(space_robot)
-    q = space_robot.configuration(scenario.initial_theta(space_robot))
+    program = TargetProgram(scenario, space_robot)
+    q = space_robot.configuration(initial_theta(scenario, space_robot))
     start = Planner(space_robot).default_targets(q)
     edges = [t for seg in scenario.segments for t in (seg.t0, seg.t1)]
     times = np.unique(np.r_[np.linspace(-0.5, scenario.duration + 1.0, 97), edges])
@@ -151,7 +153,7 @@ def test_tabulated_program_matches_the_program(space_robot):
     from space_teleop.app.scenarios import TabulatedProgram
 
     scenario = load_scenario("circle")
-    program = scenario.motion(space_robot)
+    program = TargetProgram(scenario, space_robot)
     start = Planner(space_robot).default_targets(space_robot.q_home())
     table = TabulatedProgram(program, 2000, 1e-3)
     for t in (0.0, 0.5, 1.999, 2.0, 0.0005, 2.5):

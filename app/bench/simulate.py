@@ -18,7 +18,8 @@ import argparse
 import json
 import statistics
 
-from space_teleop.planner.model import RobotModel, default_robot
+from space_teleop.planner.loader import default_robot
+from space_teleop.planner.model import RobotModel
 
 from ..headless.simulate import ENGINES, run_scenario
 from ..options import (

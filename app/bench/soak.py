@@ -30,7 +30,8 @@ import numpy as np
 import pinocchio as pin
 
 from space_teleop.planner.kinematics import momentum_scale
-from space_teleop.planner.model import RobotModel, default_robot
+from space_teleop.planner.loader import default_robot
+from space_teleop.planner.model import RobotModel
 from space_teleop.planner.planner import SOLVER_NAMES
 
 from ..errors import AppError

@@ -27,7 +27,7 @@ from space_teleop.planner.solvers import SOLVER_NAMES
 from space_teleop.planner.types import ROTATION_TOL, Targets, validate_targets
 
 from ..errors import AppError
-from ..scenarios import Scenario, TargetProgram
+from ..scenarios import Scenario, TargetProgram, fit_to_robot, initial_theta
 from .trace import TraceRecorder
 
 SAMPLE_EVERY = 50  # every this many steps one goes through Planner.step, timed
@@ -87,11 +87,11 @@ def run_scenario_batch(
         raise AppError(f"unknown algorithm '{solver}'")
     dt = 1.0 / rate
     steps = int(round(duration * rate))
-    scenario = scenario.for_robot(robot)  # its variant, reach-scaled lengths, absolute ranges
+    scenario = fit_to_robot(scenario, robot)  # its variant, reach-scaled lengths, absolute ranges
     settings = scenario.planner_settings(solver)
     planner = Planner(robot, settings)
     sim = Simulator(robot)
-    q = robot.configuration(scenario.initial_theta(robot))
+    q = robot.configuration(initial_theta(scenario, robot))
     base = planner.default_targets(q)
     if scenario.obstacle is not None:
         center, radius = scenario.obstacle
@@ -109,7 +109,7 @@ def run_scenario_batch(
 
         recorder = SceneRecorder(robot, base, fps=record_fps)
     wall0 = time.perf_counter()
-    table = TargetTable(scenario.motion(robot), base, dt)
+    table = TargetTable(TargetProgram(scenario, robot), base, dt)
     names, _ = planner.report_labels()
     act_columns = np.array([trace_names.index(n) for n in names], dtype=np.int64)
     size = min(CHUNK, max(steps, 1))

@@ -37,7 +37,16 @@ from ..options import (
     add_robot_options,
     load_robot,
 )
-from ..scenarios import BUILTIN, Scenario, TabulatedProgram, load_scenario
+from ..scenarios import (
+    BUILTIN,
+    Scenario,
+    TabulatedProgram,
+    TargetProgram,
+    check_robot,
+    fit_to_robot,
+    initial_theta,
+    load_scenario,
+)
 from ..warmup import prepare_kernels
 from .output import Progress, commit, prepare_out
 from .trace import TraceRecorder
@@ -109,8 +118,8 @@ def run_scenario(
         raise AppError(f"unknown algorithm '{solver}' (known: {', '.join(SOLVER_NAMES)})")
     if every < 1:
         raise AppError(f"--every must be ≥ 1, got {every}")
-    scenario.check_robot(robot)
-    scenario = scenario.for_robot(robot)  # its variant, reach-scaled lengths, absolute ranges
+    check_robot(scenario, robot)
+    scenario = fit_to_robot(scenario, robot)  # its variant, reach-scaled lengths, absolute ranges
     prepare_kernels()
     if engine not in ENGINES:
         raise AppError(f"unknown engine '{engine}' (known: {', '.join(ENGINES)})")
@@ -119,7 +128,7 @@ def run_scenario(
             robot, scenario, solver, rate, duration, every, record_fps, progress, on_step
         )
     settings: PlannerSettings = scenario.planner_settings(solver)
-    theta0 = scenario.initial_theta(robot)
+    theta0 = initial_theta(scenario, robot)
     q0 = robot.configuration(theta0)
     timed: dict[str, _TimedPlanner] = {}
 
@@ -137,7 +146,7 @@ def run_scenario(
         loop.update_targets(obstacle_center=np.array(center), obstacle_radius=radius)
     duration = scenario.duration if duration is None else float(duration)
     steps = int(round(duration * rate))
-    loop.set_motion(TabulatedProgram(scenario.motion(robot), steps, 1.0 / rate))
+    loop.set_motion(TabulatedProgram(TargetProgram(scenario, robot), steps, 1.0 / rate))
     schedule = [
         (int(round(ch.t * rate)), robot.joint_names.index(ch.joint), ch.range_rad)
         for ch in scenario.joint_ranges

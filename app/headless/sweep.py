@@ -22,6 +22,7 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
+from space_teleop.planner import robots
 from space_teleop.planner.reach.episode import SUCCESS_RADIUS
 from space_teleop.planner.reach.targets import ReachTarget, sample_targets
 from space_teleop.planner.solvers import PRIORITISED, SOLVER_NAMES, law_code
@@ -92,7 +93,7 @@ def _robot(spec: Any):
     key = repr(spec)
     if key not in _CACHE:
         _CACHE.clear()
-        _CACHE[key] = spec.load()
+        _CACHE[key] = robots.load(spec)
     return _CACHE[key]
 
 
@@ -142,7 +143,7 @@ def _run_local(episodes: list[Episode], workers: int, progress: Progress) -> lis
 
 
 def _warm() -> None:
-    from space_teleop.planner.planner import warm_up
+    from space_teleop.planner.warmup import warm_up
 
     warm_up()
 

@@ -3,8 +3,8 @@
 :class:`LoopProcess` has the command and reading interface of
 :class:`~.control.ControlLoop` (what the GUI uses). Commands are validated here, once,
 by the pure validators (:class:`~.commands.LoopCommands`), then sent through a pipe;
-the child process runs the identical :class:`~.control.ControlLoop` on its main
-thread, queues the commands unchecked for its next tick and sends a snapshot back
+the child process (:mod:`.child`) runs the identical :class:`~.control.ControlLoop`
+on its main thread, queues the commands unchecked for its next tick and sends a snapshot back
 every few ticks (and its statistics four times a second) through a queue that a
 reader thread here drains, keeping only the latest.
 
@@ -36,15 +36,14 @@ import threading
 import time
 from typing import Any
 
-from space_teleop.planner.model import LoadSpec, RobotModel
+from space_teleop.planner.model import RobotModel
 from space_teleop.planner.types import PlannerSettings
 
 from ..errors import LoopError
+from .child import HANDOVER, RESET_STATS, STOP, child_main, load_spec
 from .commands import LoopCommands
-from .control import ControlLoop
 from .messages import Command, Motion, Notice, Snapshot
 from .robot import PlannerFactory
-from .scheduler import try_realtime_priority
 from .statistics import LoopStats, idle_stats
 from .validation import check_rate
 
@@ -52,130 +51,8 @@ log = logging.getLogger(__name__)
 
 _CONTEXT = mp.get_context("spawn")  # no fork of a process with running threads
 _ENV_LOCK = threading.Lock()  # os.environ is changed around a spawn (interpreted child)
-_STOP = Command("stop")
-_HANDOVER = Command("handover")  # stop and send the final snapshot (a faster loop takes over)
-_RESET_STATS = Command("reset_stats")
 INTERPRETED_RATE = 250.0  # [Hz] loop rate while the kernels run interpreted (~1–3 ms/step)
 MAX_RESTARTS = 3
-
-
-def _load_spec(robot: RobotModel) -> LoadSpec:
-    """How the loop process rebuilds ``robot`` (SRDF home, locks, mounting included)."""
-    if robot.spec is not None:
-        return robot.spec
-    return LoadSpec(  # built by hand: the URDF, its end effector and package folders
-        "urdf",
-        (
-            ("path", robot.urdf_path),
-            ("ee_frame", robot.ee_frame),
-            ("package_dirs", tuple(robot.package_dirs)),
-        ),
-    )
-
-
-def _child_main(
-    spec: LoadSpec,
-    loop_kwargs: dict[str, Any],
-    commands: Any,
-    out: Any,
-    realtime: bool,
-    snapshot_every: int,
-    parent_pid: int,
-) -> None:
-    """The loop process: build the loop, report ready, wait for ``go``, run, report."""
-    # Ctrl-C reaches the whole process group, a service manager may signal every
-    # process: the server decides and stops us (we also go when it is gone).
-    for signum in (signal.SIGINT, signal.SIGHUP, signal.SIGTERM):
-        signal.signal(signum, signal.SIG_IGN)
-    logging.basicConfig(level=logging.INFO, format="%(levelname)s %(name)s: %(message)s")
-    if realtime:  # first: the queue's feeder thread, started below, inherits the class
-        try_realtime_priority()
-    from space_teleop.planner.planner import warm_up
-
-    robot = spec.load()  # the same robot as the parent's (SRDF home, locks, mounting)
-    if loop_kwargs.get("planner_factory") is None:
-        warm_up()  # compile or load the kernels now: the first tick runs at speed
-    loop = ControlLoop(robot, **loop_kwargs)
-    out.put(("ready", loop.snapshot))
-    state = {"ticks": 0, "last_stats": time.perf_counter(), "why": ""}
-
-    def parent_gone(why: str) -> None:
-        state["why"] = why
-        out.cancel_join_thread()  # nobody reads any more: never block the exit on it
-        loop.request_stop()
-
-    def handle(command: Any) -> None:
-        if command == _STOP:
-            loop.request_stop()
-        elif command == _HANDOVER:
-            state["why"] = "handover"
-            loop.request_stop()
-        elif command == _RESET_STATS:
-            loop.reset_stats()
-        else:
-            try:
-                loop.submit(command)  # validated in the parent
-            except Exception as exc:  # report, go on
-                log.warning("command %s rejected in the loop process: %s", command.name, exc)
-                loop.post_notice("command", f"{type(exc).__name__}: {exc}")
-
-    # Before "go": commands are queued for the first tick; "go" may carry a snapshot.
-    while True:
-        if os.getppid() != parent_pid:
-            log.info("control loop process: the server went away before the start; exiting")
-            out.cancel_join_thread()
-            return
-        try:
-            if not commands.poll(0.05):
-                continue
-            command = commands.recv()
-        except (EOFError, OSError):
-            log.info("control loop process: the command pipe closed; exiting")
-            out.cancel_join_thread()
-            return
-        if command == _STOP:
-            out.put(("stopped", None))
-            return
-        if command.name == "go":
-            if command.args and command.args[0] is not None:
-                loop.restore(command.args[0])
-            break
-        handle(command)
-    out.put(("snapshot", loop.snapshot))
-    out.put(("stats", loop.stats()))
-
-    def hook() -> None:
-        if os.getppid() != parent_pid:  # re-parented: the server died
-            parent_gone("the server process went away")
-            return
-        try:
-            while commands.poll():
-                handle(commands.recv())
-                if loop._stop.is_set():
-                    return
-        except (EOFError, OSError):  # the server closed the pipe (or died)
-            parent_gone("the command pipe closed")
-            return
-        state["ticks"] += 1
-        if state["ticks"] % snapshot_every == 0:
-            out.put(("snapshot", loop.snapshot))
-        now = time.perf_counter()
-        if now - state["last_stats"] > 0.25:
-            state["last_stats"] = now
-            out.put(("stats", loop.stats()))
-
-    loop.run(hook, realtime=False)  # this thread has its class already (above)
-    why = state["why"]
-    if why and why != "handover":
-        log.warning("control loop process: %s; exiting", why)
-        logging.shutdown()
-        os._exit(0)  # nobody to report to; the slow interpreter teardown is skipped too
-    out.put(("stats", loop.stats()))
-    out.put(("final" if why == "handover" else "stopped", loop.snapshot))
-    out.close()
-    out.join_thread()  # delivered; skip the interpreter's slow teardown (numba, pinocchio)
-    logging.shutdown()
-    os._exit(0)
 
 
 class _Child:
@@ -194,11 +71,11 @@ class _Child:
         receive, self.send = _CONTEXT.Pipe(duplex=False)
         self.out = _CONTEXT.Queue()
         robot = owner.robot
-        spec = _load_spec(robot)
+        spec = load_spec(robot)
         kwargs = dict(owner._kwargs, rate=rate)
         snapshot_every = max(1, round(rate / owner.snapshot_rate))
         self.process = _CONTEXT.Process(
-            target=_child_main,
+            target=child_main,
             args=(spec, kwargs, receive, self.out, realtime, snapshot_every, os.getpid()),
             name="space-teleop-loop" if compiled else "space-teleop-loop-interpreted",
             daemon=True,
@@ -259,7 +136,7 @@ class _Child:
         self.stopping = True
         if not self.ready.is_set():  # still importing or compiling: nothing to keep
             timeout = 0.0
-        self.send_command(_STOP)
+        self.send_command(STOP)
         self.process.join(timeout)
         if self.process.is_alive():  # it ignores SIGTERM: the parent decides
             self.process.kill()
@@ -383,7 +260,7 @@ class LoopProcess(LoopCommands):
         super().set_motion(None)
 
     def reset_stats(self) -> None:
-        self.submit(_RESET_STATS)
+        self.submit(RESET_STATS)
 
     # --- process ----------------------------------------------------------------------
     def start(self, realtime: bool = False, timeout: float = 60.0) -> None:
@@ -480,7 +357,7 @@ class LoopProcess(LoopCommands):
             snap = self._snapshot
             if old is not None and old.alive:
                 old.stopping = True
-                old.send_command(_HANDOVER)
+                old.send_command(HANDOVER)
                 if old.final_event.wait(2.0) and old.final is not None:
                     snap = old.final
             self._standby = None
@@ -550,7 +427,7 @@ class LoopProcess(LoopCommands):
         for child in (standby, active):
             if child is not None:
                 child.stopping = True
-                child.send_command(_STOP)
+                child.send_command(STOP)
         for child in (active, standby):
             if child is not None:
                 child.stop(timeout)

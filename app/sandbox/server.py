@@ -17,7 +17,8 @@ from types import FrameType
 
 import viser
 
-from space_teleop.planner.model import RobotModel, default_robot
+from space_teleop.planner.loader import default_robot
+from space_teleop.planner.model import RobotModel
 from space_teleop.planner.types import PlannerSettings
 
 from ..errors import AppError, PortInUse

@@ -1,10 +1,12 @@
 """Scenarios: what to ask of the robot over time, whatever the solver.
 
 :mod:`.format` loads and validates scenario files (the JSON format is documented in
-this folder's README.md, next to the six built-in files); :mod:`.program` evaluates a
-scenario's target program.
+this folder's README.md, next to the six built-in files); :mod:`.fit` fits a scenario
+to a robot (its variant, lengths scaled to the robot's reach, its initial joints);
+:mod:`.program` evaluates a scenario's target program on a robot.
 """
 
+from .fit import check_robot, fit_to_robot, initial_theta
 from .format import (
     BUILTIN,
     SCENARIO_DIR,
@@ -32,6 +34,9 @@ __all__ = [
     "TabulatedProgram",
     "TargetProgram",
     "builtin_path",
+    "check_robot",
+    "fit_to_robot",
+    "initial_theta",
     "load_builtins",
     "load_scenario",
     "parse_scenario",

@@ -281,3 +281,57 @@ def fit_to_robot(scenario: Scenario, robot: RobotModel) -> Scenario:
         scenario, **changes, variants={}, robot=key, reference_reach=None,
         reference_base_coupling=None,
     )  # fmt: skip
+
+
+def initial_theta(scenario: Scenario, robot: RobotModel) -> np.ndarray:
+    """The scenario's initial joint angles [rad] on ``robot`` (validated against it)."""
+    fitted = fit_to_robot(scenario, robot)
+    if fitted is not scenario:
+        return initial_theta(fitted, robot)
+    init = scenario.initial_joints_deg
+    if init is None:
+        return robot.theta(robot.q_home())
+    if init == "singular_path":
+        return singular_path_for(robot).theta_start.copy()
+    if init == "near_body":
+        return near_body_theta(robot)
+    theta = np.radians(np.asarray(init, dtype=float))
+    where = f"scenario '{scenario.source}': initial_joints_deg"
+    if theta.shape != (robot.n,):
+        raise ScenarioError(f"{where}: {theta.size} angles for a robot with {robot.n} joints")
+    outside = (theta < robot.lower - 1e-9) | (theta > robot.upper + 1e-9)
+    if np.any(outside):
+        i = int(np.flatnonzero(outside)[0])
+        raise ScenarioError(
+            f"{where}[{i}]: {init[i]}° is outside {robot.joint_names[i]}'s limits "
+            f"[{np.degrees(robot.lower[i]):.1f}, {np.degrees(robot.upper[i]):.1f}]°"
+        )
+    return theta
+
+
+def check_robot(scenario: Scenario, robot: RobotModel) -> None:
+    """Raise :class:`ScenarioError` if ``scenario`` does not fit ``robot``: written
+    for another robot, joints it lacks, ranges outside its limits, no singular path."""
+    fitted = fit_to_robot(scenario, robot)
+    if fitted is not scenario:
+        check_robot(fitted, robot)
+        return
+    initial_theta(scenario, robot)
+    for i, change in enumerate(scenario.joint_ranges):
+        where = f"scenario '{scenario.source}': joint_ranges[{i}]"
+        if change.joint not in robot.joint_names:
+            raise ScenarioError(
+                f"{where}.joint: unknown joint "
+                f"'{change.joint}' (robot joints: {', '.join(robot.joint_names)})"
+            )
+        j = robot.joint_names.index(change.joint)
+        if change.range_rad is not None:
+            lo, hi = change.range_rad
+            if lo < robot.lower[j] - 1e-9 or hi > robot.upper[j] + 1e-9:
+                raise ScenarioError(
+                    f"{where}.range_deg: [{np.degrees(lo):g}, {np.degrees(hi):g}]° is outside "
+                    f"{change.joint}'s URDF limits [{np.degrees(robot.lower[j]):.1f}, "
+                    f"{np.degrees(robot.upper[j]):.1f}]°"
+                )
+    if any(s.kind == "singular_path" for s in scenario.segments):
+        singular_path_for(robot)  # this robot's committed path, or a clear error

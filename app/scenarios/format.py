@@ -58,15 +58,13 @@ from __future__ import annotations
 import dataclasses
 import json
 import math
-from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from space_teleop.planner.errors import InvalidSetting
-from space_teleop.planner.model import RobotModel
-from space_teleop.planner.types import PlannerSettings, Targets, check_setting
+from space_teleop.planner.types import PlannerSettings, check_setting
 
 from ..errors import AppError, check_regular_file
 from .checks import Checker as _Checker
@@ -114,14 +112,6 @@ ALL_JOINTS = "*"  # joint_ranges[].joint: every bounded arm joint
 INITIAL_KINDS = ("singular_path", "near_body")  # initial_joints_deg computed for the robot
 
 
-def singular_path_of(robot: RobotModel):
-    """The committed target line into ``robot``'s algorithmic singularity
-    (:func:`.fit.singular_path_for`)."""
-    from .fit import singular_path_for
-
-    return singular_path_for(robot)
-
-
 @dataclasses.dataclass(frozen=True)
 class Segment:
     """One piece of the target program, active for ``t0 ≤ t < t1`` [s]."""
@@ -161,75 +151,8 @@ class Scenario:
         default_factory=dict
     )
 
-    def for_robot(self, robot: RobotModel) -> Scenario:
-        """This scenario fitted to ``robot`` (:func:`.fit.fit_to_robot`): its variant if
-        it has one, lengths scaled to its reach, relative joint ranges made absolute."""
-        from .fit import fit_to_robot
-
-        return fit_to_robot(self, robot)
-
     def planner_settings(self, solver: str) -> PlannerSettings:
         return dataclasses.replace(PlannerSettings(solver=solver), **self.settings)
-
-    def initial_theta(self, robot: RobotModel) -> np.ndarray:
-        """Initial joint angles [rad] (validated against the robot)."""
-        fitted = self.for_robot(robot)
-        if fitted is not self:
-            return fitted.initial_theta(robot)
-        init = self.initial_joints_deg
-        if init is None:
-            return robot.theta(robot.q_home())
-        if init == "singular_path":
-            return singular_path_of(robot).theta_start.copy()
-        if init == "near_body":
-            from .fit import near_body_theta
-
-            return near_body_theta(robot)
-        theta = np.radians(np.asarray(init, dtype=float))
-        where = f"scenario '{self.source}': initial_joints_deg"
-        if theta.shape != (robot.n,):
-            raise ScenarioError(f"{where}: {theta.size} angles for a robot with {robot.n} joints")
-        outside = (theta < robot.lower - 1e-9) | (theta > robot.upper + 1e-9)
-        if np.any(outside):
-            i = int(np.flatnonzero(outside)[0])
-            raise ScenarioError(
-                f"{where}[{i}]: {init[i]}° is outside {robot.joint_names[i]}'s limits "
-                f"[{np.degrees(robot.lower[i]):.1f}, {np.degrees(robot.upper[i]):.1f}]°"
-            )
-        return theta
-
-    def check_robot(self, robot: RobotModel) -> None:
-        """Raise :class:`ScenarioError` if the scenario does not fit ``robot``: written
-        for another robot, joints it lacks, ranges outside its limits, no singular path."""
-        fitted = self.for_robot(robot)
-        if fitted is not self:
-            fitted.check_robot(robot)
-            return
-        self.initial_theta(robot)
-        for i, change in enumerate(self.joint_ranges):
-            where = f"scenario '{self.source}': joint_ranges[{i}]"
-            if change.joint not in robot.joint_names:
-                raise ScenarioError(
-                    f"{where}.joint: unknown joint "
-                    f"'{change.joint}' (robot joints: {', '.join(robot.joint_names)})"
-                )
-            j = robot.joint_names.index(change.joint)
-            if change.range_rad is not None:
-                lo, hi = change.range_rad
-                if lo < robot.lower[j] - 1e-9 or hi > robot.upper[j] + 1e-9:
-                    raise ScenarioError(
-                        f"{where}.range_deg: [{np.degrees(lo):g}, {np.degrees(hi):g}]° is outside "
-                        f"{change.joint}'s URDF limits [{np.degrees(robot.lower[j]):.1f}, "
-                        f"{np.degrees(robot.upper[j]):.1f}]°"
-                    )
-        if any(s.kind == "singular_path" for s in self.segments):
-            singular_path_of(robot)  # this robot's committed path, or a clear error
-
-    def motion(self, robot: RobotModel) -> Callable[[float, Targets], Targets]:
-        """The target program as a loop motion ``f(t, targets at start) -> targets``."""
-        from .program import TargetProgram
-
-        return TargetProgram(self, robot)
 
 
 # ----------------------------------------------------------------------------- loading

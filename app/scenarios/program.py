@@ -14,7 +14,8 @@ import numpy as np
 from space_teleop.planner.model import RobotModel
 from space_teleop.planner.types import Targets
 
-from .format import Scenario, Segment, singular_path_of
+from .fit import fit_to_robot, singular_path_for
+from .format import Scenario, Segment
 
 
 def _smooth(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -31,12 +32,12 @@ class TargetProgram:
     """
 
     def __init__(self, scenario: Scenario, robot: RobotModel) -> None:
-        scenario = scenario.for_robot(robot)  # lengths scaled to the robot's reach
+        scenario = fit_to_robot(scenario, robot)  # lengths scaled to the robot's reach
         self.scenario = scenario
         self.segments = scenario.segments
         self._velocity = None
         if any(s.kind == "singular_path" for s in self.segments):
-            self._velocity = singular_path_of(robot).velocity
+            self._velocity = singular_path_for(robot).velocity
         self._cache_key: int | None = None
         self._starts: list[tuple[np.ndarray, np.ndarray]] = []
         self._end: tuple[np.ndarray, np.ndarray] = (np.zeros(3), np.eye(3))

@@ -2,7 +2,7 @@
 
 The steps are the planner's own (:func:`planner.batch.run_chunk`, compiled, with the
 exact-distance steps through :meth:`Planner.step`), exactly as the sandbox's loop would
-run them at the same rate. A posture bias (:mod:`.search`), when given, adds a joint
+run them at the same rate. A posture bias (drawn by :mod:`.search`), when given, adds a joint
 posture reference for the first part of the move.
 """
 
@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import math
 import time
-from typing import TYPE_CHECKING, NamedTuple
+from typing import NamedTuple
 
 import numpy as np
 
@@ -19,12 +19,16 @@ from ..planner import Planner
 from ..simulator import Simulator
 from ..types import Targets
 
-if TYPE_CHECKING:
-    from .search import PostureBias
-
 CHUNK = 2000  # steps per compiled call
 SUCCESS_RADIUS = 5e-3  # [m] a reach "ends within 5 mm"
 VIOLATION_TOL = 1e-9  # [rad], [rad/s]: bound crossed by more than this
+
+
+class PostureBias(NamedTuple):
+    """A reconfiguration: follow ``theta`` [rad] until ``release`` [s], then drop it."""
+
+    theta: np.ndarray  # (n,) [rad]
+    release: float  # [s] from the start of the move
 
 
 class ReachResult(NamedTuple):

@@ -29,18 +29,11 @@ import numpy as np
 
 from ..planner import Planner
 from ..simulator import Simulator
-from .episode import SUCCESS_RADIUS, ReachResult, run_reach
+from .episode import SUCCESS_RADIUS, PostureBias, ReachResult, run_reach
 
 RANGE_SHARE = 0.8  # θ_bias is drawn in the central 80 % of each joint's range
 MAX_OFFSET = 1.5  # [rad] ... and within this of the start posture
 RELEASE = (0.2, 0.6)  # share of the move time spent reconfiguring (the reach has the rest)
-
-
-class PostureBias(NamedTuple):
-    """A reconfiguration: follow ``theta`` [rad] until ``release`` [s], then drop it."""
-
-    theta: np.ndarray  # (n,) [rad]
-    release: float  # [s] from the start of the move
 
 
 class SearchResult(NamedTuple):

@@ -1,0 +1,146 @@
+"""The loop process's own side: rebuild the robot, run the control loop, report back.
+
+Started by :class:`~.process.LoopProcess` (spawned, so everything it needs travels as
+picklable values: the robot's :class:`~space_teleop.planner.model.LoadSpec`, the
+loop's keyword arguments, a command pipe and an output queue).
+"""
+
+from __future__ import annotations
+
+import logging
+import os
+import signal
+import time
+from typing import Any
+
+from space_teleop.planner.model import LoadSpec, RobotModel
+from space_teleop.planner.robots import load as load_robot
+
+from .control import ControlLoop
+from .messages import Command
+from .scheduler import try_realtime_priority
+
+log = logging.getLogger(__name__)
+
+STOP = Command("stop")
+HANDOVER = Command("handover")  # stop and send the final snapshot (a faster loop takes over)
+RESET_STATS = Command("reset_stats")
+
+
+def load_spec(robot: RobotModel) -> LoadSpec:
+    """How the loop process rebuilds ``robot`` (SRDF home, locks, mounting included)."""
+    if robot.spec is not None:
+        return robot.spec
+    return LoadSpec(  # built by hand: the URDF, its end effector and package folders
+        "urdf",
+        (
+            ("path", robot.urdf_path),
+            ("ee_frame", robot.ee_frame),
+            ("package_dirs", tuple(robot.package_dirs)),
+        ),
+    )
+
+
+def child_main(
+    spec: LoadSpec,
+    loop_kwargs: dict[str, Any],
+    commands: Any,
+    out: Any,
+    realtime: bool,
+    snapshot_every: int,
+    parent_pid: int,
+) -> None:
+    """The loop process: build the loop, report ready, wait for ``go``, run, report."""
+    # Ctrl-C reaches the whole process group, a service manager may signal every
+    # process: the server decides and stops us (we also go when it is gone).
+    for signum in (signal.SIGINT, signal.SIGHUP, signal.SIGTERM):
+        signal.signal(signum, signal.SIG_IGN)
+    logging.basicConfig(level=logging.INFO, format="%(levelname)s %(name)s: %(message)s")
+    if realtime:  # first: the queue's feeder thread, started below, inherits the class
+        try_realtime_priority()
+    from space_teleop.planner.warmup import warm_up
+
+    robot = load_robot(spec)  # the same robot as the parent's (SRDF home, locks, mounting)
+    if loop_kwargs.get("planner_factory") is None:
+        warm_up()  # compile or load the kernels now: the first tick runs at speed
+    loop = ControlLoop(robot, **loop_kwargs)
+    out.put(("ready", loop.snapshot))
+    state = {"ticks": 0, "last_stats": time.perf_counter(), "why": ""}
+
+    def parent_gone(why: str) -> None:
+        state["why"] = why
+        out.cancel_join_thread()  # nobody reads any more: never block the exit on it
+        loop.request_stop()
+
+    def handle(command: Any) -> None:
+        if command == STOP:
+            loop.request_stop()
+        elif command == HANDOVER:
+            state["why"] = "handover"
+            loop.request_stop()
+        elif command == RESET_STATS:
+            loop.reset_stats()
+        else:
+            try:
+                loop.submit(command)  # validated in the parent
+            except Exception as exc:  # report, go on
+                log.warning("command %s rejected in the loop process: %s", command.name, exc)
+                loop.post_notice("command", f"{type(exc).__name__}: {exc}")
+
+    # Before "go": commands are queued for the first tick; "go" may carry a snapshot.
+    while True:
+        if os.getppid() != parent_pid:
+            log.info("control loop process: the server went away before the start; exiting")
+            out.cancel_join_thread()
+            return
+        try:
+            if not commands.poll(0.05):
+                continue
+            command = commands.recv()
+        except (EOFError, OSError):
+            log.info("control loop process: the command pipe closed; exiting")
+            out.cancel_join_thread()
+            return
+        if command == STOP:
+            out.put(("stopped", None))
+            return
+        if command.name == "go":
+            if command.args and command.args[0] is not None:
+                loop.restore(command.args[0])
+            break
+        handle(command)
+    out.put(("snapshot", loop.snapshot))
+    out.put(("stats", loop.stats()))
+
+    def hook() -> None:
+        if os.getppid() != parent_pid:  # re-parented: the server died
+            parent_gone("the server process went away")
+            return
+        try:
+            while commands.poll():
+                handle(commands.recv())
+                if loop._stop.is_set():
+                    return
+        except (EOFError, OSError):  # the server closed the pipe (or died)
+            parent_gone("the command pipe closed")
+            return
+        state["ticks"] += 1
+        if state["ticks"] % snapshot_every == 0:
+            out.put(("snapshot", loop.snapshot))
+        now = time.perf_counter()
+        if now - state["last_stats"] > 0.25:
+            state["last_stats"] = now
+            out.put(("stats", loop.stats()))
+
+    loop.run(hook, realtime=False)  # this thread has its class already (above)
+    why = state["why"]
+    if why and why != "handover":
+        log.warning("control loop process: %s; exiting", why)
+        logging.shutdown()
+        os._exit(0)  # nobody to report to; the slow interpreter teardown is skipped too
+    out.put(("stats", loop.stats()))
+    out.put(("final" if why == "handover" else "stopped", loop.snapshot))
+    out.close()
+    out.join_thread()  # delivered; skip the interpreter's slow teardown (numba, pinocchio)
+    logging.shutdown()
+    os._exit(0)
