@@ -14,7 +14,7 @@ from typing import NamedTuple
 import numpy as np
 
 from .kernels import kernel
-from .kernels.dynamics import centroidal_map_into, momentum_residual, rkmk4_step, workspace
+from .kernels.dynamics import centroidal_map_into, momentum_residual, rkmk4_step_from, workspace
 from .planner import BROAD_PHASE_SLACK, Planner
 from .step import measure, plan_step
 
@@ -40,6 +40,8 @@ def run_steps(
     for k in range(k0, k1):
         r = k - k0
         needs = measure(t, w, q, obstacle_center, obstacle_radius, threshold, s.clearance_enabled)
+        if r > 0:  # the previous step's residual, from the map measure just computed at q
+            out_momentum[r - 1] = momentum_residual(w.A_G, out_dtheta[r - 1], w.h0)
         if needs > 0:
             return k, q
         out = plan_step(
@@ -54,9 +56,10 @@ def run_steps(
         out_flags[r, 0] = out.hard_stage_engaged
         out_flags[r, 1] = out.hard_stage_attitude_exact
         out_flags[r, 2] = out.ee_out_of_reach
-        q = rkmk4_step(q, out.dtheta, dt, w.h0, t)
+        q = rkmk4_step_from(q, w.A_G, out.dtheta, dt, w.h0, t)
+    if k1 > k0:  # the last step's residual
         centroidal_map_into(q, t, A, W)
-        out_momentum[r] = momentum_residual(A, out.dtheta, w.h0)
+        out_momentum[k1 - k0 - 1] = momentum_residual(A, out_dtheta[k1 - k0 - 1], w.h0)
     return k1, q
 
 

@@ -28,7 +28,7 @@ from typing import NamedTuple
 import numpy as np
 
 from .kernels import kernel
-from .kernels.linalg import matmul, matvec, svd_thin, tmatvec
+from .kernels.linalg import cholesky_solve, matmul, matvec, svd_thin, tmatvec
 
 FEASIBILITY_TOL = 1e-12  # [rad/s] slack when comparing with the interval ends
 ATTITUDE_TOL = 1e-9  # [rad/s] residual below which the attitude is "exact"
@@ -134,18 +134,14 @@ def _columns(J, idx):
 
 @kernel
 def _damped_solve(M, r, lambda2):
-    """``Mᵀ (M Mᵀ + λ² I)⁻¹ r`` through the SVD of ``M`` (any shape)."""
-    if M.shape[0] <= M.shape[1]:
-        U, sigma, Vt = svd_thin(M)  # M = U Σ Vᵀ
-        y = tmatvec(U, r)
-        for k in range(sigma.shape[0]):
-            y[k] *= sigma[k] / (sigma[k] * sigma[k] + lambda2)
-        return tmatvec(Vt, y)
-    U, sigma, Vt = svd_thin(np.ascontiguousarray(M.T))  # M = Vᵀᵀ Σ Uᵀ
-    y = matvec(Vt, r)
-    for k in range(sigma.shape[0]):
-        y[k] *= sigma[k] / (sigma[k] * sigma[k] + lambda2)
-    return matvec(U, y)
+    """``Mᵀ (M Mᵀ + λ² I)⁻¹ r`` (``λ > 0``: the matrix is positive definite; Cholesky)."""
+    G = matmul(M, np.ascontiguousarray(M.T))
+    for k in range(G.shape[0]):
+        G[k, k] += lambda2
+    y, ok = cholesky_solve(G, r)
+    if not ok:  # NaN in M: no restoration
+        return np.zeros(M.shape[1])
+    return tmatvec(M, y)
 
 
 @kernel

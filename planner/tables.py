@@ -382,9 +382,16 @@ SETTINGS_DTYPE = np.dtype(
 solver's code, :func:`planner.solvers.law_code`)."""
 
 
-def settings_record(settings: PlannerSettings) -> np.recarray:
-    """``settings`` as a one-element record array (kernels take it and read ``[0]``)."""
-    record = np.zeros(1, dtype=SETTINGS_DTYPE).view(np.recarray)
+def settings_record(settings: PlannerSettings) -> np.ndarray:
+    """``settings`` as a one-element structured array (kernels take it and read ``[0]``).
+
+    Compiled, a plain array: a ``np.recarray``'s Python attribute lookup costs each
+    compiled call ~7 µs. Interpreted, a ``np.recarray``, so that ``record[0].law`` reads
+    a field as the compiled code does.
+    """
+    record = np.zeros(1, dtype=SETTINGS_DTYPE)
+    if INTERPRETED:
+        record = record.view(np.recarray)
     for f in _SETTING_FIELDS:
         record[f.name][0] = getattr(settings, f.name)
     record["law"][0] = law_code(settings.solver)

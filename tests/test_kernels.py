@@ -615,3 +615,50 @@ def test_compiled_simulator_equals_python_simulator(robot):
         q_fast = fast.step(q_fast, dtheta, 1e-3)
         q_slow = slow.step(q_slow, dtheta, 1e-3)
     np.testing.assert_allclose(q_fast, q_slow, atol=1e-12)
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.integers(1, 8), st.integers(0, 2**32 - 1))
+def test_symmetric_eigenvalues_match_lapack(n, seed):
+    """Eigenvalues of a symmetric matrix to 1e-12·‖G‖, descending (Jacobi is backward
+    stable: the rotations are orthogonal)."""
+    B = np.random.default_rng(seed).normal(size=(n, n))
+    G = B + B.T
+    values = linalg.symmetric_eigenvalues(G)
+    ref = np.linalg.eigvalsh(G)[::-1]
+    scale = max(float(np.abs(ref).max()), 1e-300)
+    np.testing.assert_allclose(values, ref, rtol=0, atol=1e-12 * scale)
+
+
+@settings(max_examples=60, deadline=None)
+@given(
+    st.integers(1, 6).flatmap(
+        lambda m: st.integers(1, 12).flatmap(lambda n: arrays(float, (m, n), elements=finite))
+    )
+)
+def test_gram_singular_values_match_lapack(A):
+    """The damping's spectra: σ² to 1e-12·σ_max², so each σ to 1e-6·σ_max absolutely
+    (squaring: a σ near zero is known to about √ε σ_max), and a well-separated σ to
+    1e-10 relative (above 1e-2 σ_max)."""
+    sigma = linalg.gram_singular_values(A)
+    ref = np.linalg.svd(A, compute_uv=False)
+    scale = max(float(ref[0]), 1e-300)
+    assert sigma.shape == ref.shape
+    np.testing.assert_allclose(sigma**2, ref**2, rtol=0, atol=1e-12 * scale**2)
+    np.testing.assert_allclose(sigma, ref, rtol=0, atol=1e-6 * scale)
+    big = ref > 1e-2 * scale
+    np.testing.assert_allclose(sigma[big], ref[big], rtol=1e-10)
+
+
+def test_gram_singular_values_of_a_jacobian_at_the_damping_threshold():
+    """Where the damping acts (σ_k ≈ 1e-3–5e-2 of a unit-scale J), the Gram route agrees
+    with the SVD to 1e-11 absolutely: the variable damping sees the same number."""
+    rng = np.random.default_rng(1)
+    U, _ = np.linalg.qr(rng.normal(size=(3, 3)))
+    V, _ = np.linalg.qr(rng.normal(size=(7, 3)))
+    for small in (5e-2, 1e-2, 1e-3):
+        A = U @ np.diag([1.3, 0.4, small]) @ V.T
+        np.testing.assert_allclose(
+            linalg.gram_singular_values(A), np.linalg.svd(A, compute_uv=False), atol=1e-11
+        )
+    assert np.all(linalg.gram_singular_values(np.zeros((3, 7))) == 0.0)

@@ -319,6 +319,16 @@ def centroidal_map_into(q, t, A, W) -> None:
 @kernel
 def rkmk4_step(q, dtheta, dt, h0, t):
     """RKMK4 step of the free-floating state under a held joint velocity (see Simulator)."""
+    nj, nv = t.support.shape
+    A0 = np.empty((6, nv))
+    centroidal_map_into(q, t, A0, workspace(nj, nv))
+    return rkmk4_step_from(q, A0, dtheta, dt, h0, t)
+
+
+@kernel
+def rkmk4_step_from(q, A0, dtheta, dt, h0, t):
+    """:func:`rkmk4_step` given ``A0``, the centroidal map at ``q`` (the planner's step
+    has just computed it: the first stage reuses it)."""
     kind, idx_q, idx_v = t.kind, t.idx_q, t.idx_v
     nj, nv = t.support.shape
     n = nv - 6
@@ -334,12 +344,12 @@ def rkmk4_step(q, dtheta, dt, h0, t):
     weights = (0.0, 0.5, 0.5, 1.0)
     for stage in range(4):
         if stage == 0:
-            qs[:] = q
+            A[:] = A0
         else:
             for k in range(nv):
                 u[k] = weights[stage] * dt * ks[stage - 1, k]
             integrate_into(q, u, kind, idx_q, idx_v, qs, M)
-        centroidal_map_into(qs, t, A, W)
+            centroidal_map_into(qs, t, A, W)
         momentum_rhs(A, dtheta, h0, rhs)
         if stage == 0:
             for a in range(6):

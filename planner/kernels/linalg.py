@@ -8,7 +8,11 @@ inside one compiled step instead. Each is checked against LAPACK/numpy in
 - :func:`lu_solve`: ``A⁻¹ B`` by LU with partial pivoting;
 - :func:`cholesky_solve`: ``H⁻¹ g`` for symmetric positive definite ``H``;
 - :func:`svd_thin`: ``A = U diag(σ) Vᵗ`` for ``m ≤ n`` by one-sided Jacobi (Hestenes) on
-  ``Aᵗ``: accurate to round-off in every singular value, σ descending.
+  ``Aᵗ``: accurate to round-off in every singular value, σ descending;
+- :func:`symmetric_eigenvalues` (cyclic Jacobi) and :func:`gram_singular_values`: the
+  singular values of a few-row matrix from its ``m × m`` Gram matrix, cheaper than
+  :func:`svd_thin` and accurate to ``~1e-8 σ_max`` absolutely (squaring), which is
+  what a damping threshold needs.
 """
 
 from __future__ import annotations
@@ -210,6 +214,88 @@ def svd_thin(A: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
 
 
 @kernel
+def symmetric_eigenvalues(G: np.ndarray) -> np.ndarray:
+    """Eigenvalues of a symmetric matrix, descending (cyclic Jacobi on a copy).
+
+    Each rotation ``A ← Jᵗ A J`` in the ``(p, q)`` plane zeroes ``a_pq``; the sweeps
+    stop when the off-diagonal part is below round-off of the diagonal.
+    """
+    m = G.shape[0]
+    A = G.copy()
+    for _ in range(JACOBI_SWEEPS):
+        off = 0.0
+        diag = 0.0
+        for p in range(m):
+            diag += A[p, p] * A[p, p]
+            for q in range(p + 1, m):
+                off += A[p, q] * A[p, q]
+        if off <= 1e-32 * diag or off == 0.0:
+            break
+        for p in range(m - 1):
+            for q in range(p + 1, m):
+                apq = A[p, q]
+                if apq == 0.0:
+                    continue
+                zeta = (A[q, q] - A[p, p]) / (2.0 * apq)
+                t = (1.0 if zeta >= 0.0 else -1.0) / (abs(zeta) + math.sqrt(1.0 + zeta * zeta))
+                c = 1.0 / math.sqrt(1.0 + t * t)
+                s = c * t
+                for k in range(m):  # A J
+                    akp = A[k, p]
+                    akq = A[k, q]
+                    A[k, p] = c * akp - s * akq
+                    A[k, q] = s * akp + c * akq
+                for k in range(m):  # Jᵗ (A J)
+                    apk = A[p, k]
+                    aqk = A[q, k]
+                    A[p, k] = c * apk - s * aqk
+                    A[q, k] = s * apk + c * aqk
+    values = np.empty(m)
+    for i in range(m):
+        values[i] = A[i, i]
+    return np.sort(values)[::-1].copy()
+
+
+@kernel
+def gram_singular_values(A: np.ndarray) -> np.ndarray:
+    """Singular values of ``A`` (``min(m, n)`` of them), descending, from the eigenvalues
+    of its smaller Gram matrix (``A Aᵗ`` or ``Aᵗ A``, of ``A`` scaled to max |a| = 1).
+
+    Squaring costs precision at the bottom of the spectrum only: a σ below about
+    ``1e-8 σ_max`` is known to ``~1e-8 σ_max``. Use :func:`singular_values` where that
+    matters; the variable damping (thresholds ~1e-2) does not.
+    """
+    m, n = A.shape
+    scale = 0.0
+    for i in range(m):
+        for j in range(n):
+            scale = max(scale, abs(A[i, j]))
+    if scale == 0.0:
+        return np.zeros(min(m, n))
+    B = np.empty((m, n))  # divide (1/scale overflows for subnormals)
+    for i in range(m):
+        for j in range(n):
+            B[i, j] = A[i, j] / scale
+    k = min(m, n)
+    G = np.zeros((k, k))
+    for a in range(k):
+        for b in range(a + 1):
+            acc = 0.0
+            if m <= n:
+                for j in range(n):
+                    acc += B[a, j] * B[b, j]
+            else:
+                for i in range(m):
+                    acc += B[i, a] * B[i, b]
+            G[a, b] = acc
+            G[b, a] = acc
+    values = symmetric_eigenvalues(G)
+    for i in range(k):
+        values[i] = math.sqrt(max(values[i], 0.0)) * scale
+    return values
+
+
+@kernel
 def singular_values(A: np.ndarray) -> np.ndarray:
     """Singular values of ``A`` (any shape), descending."""
     if A.shape[0] <= A.shape[1]:
@@ -248,3 +334,14 @@ if INTERPRETED:
 
     def singular_values(A: np.ndarray) -> np.ndarray:  # noqa: F811
         return np.linalg.svd(A, compute_uv=False)
+
+    def symmetric_eigenvalues(G: np.ndarray) -> np.ndarray:  # noqa: F811
+        return np.linalg.eigvalsh(G)[::-1].copy()
+
+    def gram_singular_values(A: np.ndarray) -> np.ndarray:  # noqa: F811
+        scale = float(np.max(np.abs(A))) if A.size else 0.0
+        if scale == 0.0:
+            return np.zeros(min(A.shape))
+        B = A / scale
+        G = B @ B.T if A.shape[0] <= A.shape[1] else B.T @ B
+        return np.sqrt(np.maximum(np.linalg.eigvalsh(G)[::-1], 0.0)) * scale

@@ -13,7 +13,7 @@ import numpy as np
 
 from ..constraints.rows import ConstraintRows
 from ..kernels import kernel
-from ..kernels.linalg import cholesky_solve, matmul, singular_values, tmatvec
+from ..kernels.linalg import cholesky_solve, gram_singular_values, matmul, singular_values, tmatvec
 from ..kinematics import FreeFloating
 from ..tasks.task import TaskRows
 
@@ -34,12 +34,13 @@ class Problem(NamedTuple):
 
 @kernel
 def make_problem(ff, attitude, ee, constraints, attitude_enabled) -> Problem:
-    """A :class:`Problem`, with the spectra the damping reads computed once per step."""
+    """A :class:`Problem`, with the spectra the damping reads computed once per step
+    (from the Gram matrices: the damping thresholds need no more precision)."""
     if ee.J.shape[0] == 0:
         return Problem(ff, attitude, ee, constraints, attitude_enabled, np.zeros(0), np.zeros(0))
     return Problem(
         ff, attitude, ee, constraints, attitude_enabled,
-        singular_values(ee.J), singular_values(matmul(ee.J, ff.P)),
+        gram_singular_values(ee.J), gram_singular_values(matmul(ee.J, ff.P)),
     )  # fmt: skip
 
 
