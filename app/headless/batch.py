@@ -40,11 +40,19 @@ class TargetTable:
 
     def __init__(self, program: TargetProgram, base: Targets, dt: float) -> None:
         self.program, self.base, self.dt = program, base, dt
-        self.k0 = 0
+        self.k0 = self.k1 = 0
+
+    def cover(self, k0: int, k1: int, block: int) -> int:
+        """Make steps ``k0 .. k1 − 1`` available, loading ``block`` steps from ``k0`` when
+        they are not (one program evaluation serves many compiled calls: its fixed cost
+        per call was ~1 ms); returns the row of step ``k0``."""
+        if not (self.k0 <= k0 and k1 <= self.k1):
+            self.load(k0, max(k1, k0 + block))
+        return k0 - self.k0
 
     def load(self, k0: int, k1: int) -> None:
         """Targets of steps ``k0 .. k1 − 1`` (rows 0 .. k1 − k0 − 1 of the arrays)."""
-        self.k0 = k0
+        self.k0, self.k1 = k0, k1
         times = np.arange(k0, k1) * self.dt
         self.p, self.R_base, self.v, self.omega = self.program.table(times, self.base)
         if not (np.isfinite(self.p).all() and np.isfinite(self.v).all()):
@@ -129,12 +137,13 @@ def run_scenario_batch(
                 stop = min(stop, schedule[next_change][0])
             sample = (k // SAMPLE_EVERY + 1) * SAMPLE_EVERY  # the next timed step
             chunk0 = k
-            table.load(chunk0, stop)
+            # rows used: the compiled steps up to the sample, and the Python step after
+            row = table.cover(chunk0, min(stop, sample + 1), min(CHUNK, steps - chunk0))
             if k % SAMPLE_EVERY != 0:
                 n_run, q_new = run_chunk(
                     planner, q, 0, min(stop, sample) - chunk0,
-                    table.p, table.R_base, table.omega, table.v, base.R_world_ee,
-                    base.obstacle_center, float(base.obstacle_radius), dt, buf,
+                    table.p[row:], table.R_base[row:], table.omega[row:], table.v[row:],
+                    base.R_world_ee, base.obstacle_center, float(base.obstacle_radius), dt, buf,
                 )  # fmt: skip
                 k = chunk0 + n_run
             else:
