@@ -191,7 +191,7 @@ def overview_table(md: str, title: str = README_TABLE) -> str:
 def quote_in_readme(readme: str, md: str, robot: str = DEFAULT_ROBOT_KEY) -> str:
     """``readme`` with the text between the robot's markers replaced by the overview table."""
     begin = readme_begin(robot)
-    pattern = re.compile(rf"({re.escape(begin)}\n).*?(\n?{re.escape(README_END)})", re.S)
+    pattern = re.compile(rf"({re.escape(begin)}\n).*?({re.escape(README_END)})", re.S)
     if pattern.search(readme) is None:
         raise AppError(f"no '{begin}' … '{README_END}' block to rewrite")
     table = overview_table(md)
