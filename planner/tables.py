@@ -29,7 +29,14 @@ from .errors import UnsupportedJoint
 from .kernels import INTERPRETED, kernel
 from .kernels.distance import PROXY_BOX, PROXY_CAPSULE, PROXY_SPHERE
 from .kernels.frames import CONTINUOUS, PRISMATIC, REVOLUTE, ROOT
-from .kernels.gjk import SHAPE_BOX, SHAPE_CAPSULE, SHAPE_CYLINDER, SHAPE_OTHER, SHAPE_SPHERE
+from .kernels.gjk import (
+    SHAPE_BOX,
+    SHAPE_CAPSULE,
+    SHAPE_CYLINDER,
+    SHAPE_HULL,
+    SHAPE_OTHER,
+    SHAPE_SPHERE,
+)
 from .kernels.structs import B1, B2, BOOL, F1, F2, F3, FLOAT, I1, I2, INT, define_struct
 from .kinematics import RANK_TOL
 from .model import RobotModel
@@ -64,8 +71,10 @@ ROBOT_TABLE_FIELDS = (
     ("shape_joint", I1),  # (ng,)
     ("shape_R", F3),  # (ng, 3, 3) shape frame in its joint frame
     ("shape_p", F2),  # (ng, 3) proxy centre in its joint frame
-    ("shape_kind", I1),  # exact kind: SHAPE_SPHERE | _BOX | _CYLINDER | _CAPSULE | _OTHER
-    ("shape_size", F2),  # (ng, 3) radius / half sides / (radius, half length); 0: _OTHER
+    ("shape_kind", I1),  # exact kind: SHAPE_SPHERE | _BOX | _CYLINDER | _CAPSULE | _HULL | _OTHER
+    ("shape_size", F2),  # (ng, 3) radius / half sides / (radius, half length); 0: _HULL, _OTHER
+    ("hull_points", F2),  # (p, 3) hull points of every _HULL shape, in its proxy's frame [m]
+    ("hull_start", I1),  # (ng + 1,) shape g's points are rows hull_start[g] .. hull_start[g+1]
     ("pair_first", I1),  # (m,) coal's first geometry of each pair
     ("pair_second", I1),
     ("pair_joints", I2),  # (m, 2) joints of the pair's first and second body
@@ -107,8 +116,8 @@ Workspace, _WORKSPACE_TYPE = define_struct("Workspace", WORKSPACE_FIELDS, __name
 def _new_robot_tables(
     parent, kind, idx_q, idx_v, axis, R_parent_joint, p_parent_joint, support, mass, com,
     inertia, bounded, v_max, ee_joint, R_joint_ee, p_joint_ee, shoulder_joint, reach, rank_tol,
-    shape_joint, shape_R, shape_p, shape_kind, shape_size, pair_first, pair_second, pair_joints,
-    proxy_a, proxy_b, a_size, b_kind, b_size, obstacle, use_gjk,
+    shape_joint, shape_R, shape_p, shape_kind, shape_size, hull_points, hull_start, pair_first,
+    pair_second, pair_joints, proxy_a, proxy_b, a_size, b_kind, b_size, obstacle, use_gjk,
 ):  # fmt: skip
     t = structref.new(_ROBOT_TABLES_TYPE)
     t.parent, t.kind, t.idx_q, t.idx_v, t.axis = parent, kind, idx_q, idx_v, axis
@@ -120,6 +129,7 @@ def _new_robot_tables(
     t.shoulder_joint, t.reach, t.rank_tol = shoulder_joint, reach, rank_tol
     t.shape_joint, t.shape_R, t.shape_p, t.shape_kind = shape_joint, shape_R, shape_p, shape_kind
     t.shape_size, t.pair_first, t.pair_second = shape_size, pair_first, pair_second
+    t.hull_points, t.hull_start = hull_points, hull_start
     t.pair_joints, t.proxy_a, t.proxy_b, t.a_size = pair_joints, proxy_a, proxy_b, a_size
     t.b_kind, t.b_size, t.obstacle, t.use_gjk = b_kind, b_size, obstacle, use_gjk
     return t
@@ -250,9 +260,11 @@ def proxy_table(pairs: ClearancePairs, use_gjk: bool) -> dict[str, object]:
     Each robot geometry's proxy is :attr:`.model.RobotModel.collision_proxies` (exact for
     spheres, boxes and capsules, the capsule around a cylinder, the fitted capsule that
     bounds a mesh's every vertex, :mod:`.proxies`); ``shape_R``/``shape_p`` are the
-    proxy's frame in its joint's frame (a primitive's own frame). ``shape_kind`` stays
-    the geometry's exact kind (``SHAPE_OTHER`` for meshes): the closed forms and GJK run
-    on exact shapes only; a mesh pair inside its buffer goes to coal.
+    proxy's frame in its joint's frame (a primitive's own frame). ``shape_kind`` is the
+    geometry's exact kind: a mesh is its convex hull (:class:`.constraints.clearance.
+    ClearancePairs` measures hulls), ``SHAPE_HULL`` with its points in ``hull_points``,
+    so that GJK runs on it compiled; only other geometry (``SHAPE_OTHER``) and touching
+    shapes go to coal.
     """
     objects = pairs.geometry.geometryObjects
     robot_proxies = pairs.robot.collision_proxies
@@ -261,9 +273,12 @@ def proxy_table(pairs: ClearancePairs, use_gjk: bool) -> dict[str, object]:
     shape_p = np.empty((ng, 3))
     shape_kind = np.empty(ng, dtype=np.int64)
     shape_size = np.zeros((ng, 3))
+    hull: list[np.ndarray] = [np.zeros((0, 3))]
+    hull_start = [0]
     proxies: list[tuple[str, np.ndarray]] = []
     for g, obj in enumerate(objects):
         shape_kind[g] = _SHAPE_CODES.get(type(obj.geometry), SHAPE_OTHER)
+        hull_start.append(hull_start[-1])
         if g == pairs.obstacle_id:  # placed and sized by the targets at every step
             kind, size, placement = "sphere", np.zeros(3), obj.placement
         else:
@@ -271,7 +286,12 @@ def proxy_table(pairs: ClearancePairs, use_gjk: bool) -> dict[str, object]:
             if proxy.name != obj.name:
                 raise AssertionError(f"proxy {g} is {proxy.name!r}, geometry {obj.name!r}")
             kind, size, placement = proxy.kind, proxy.size, proxy.placement
-        if shape_kind[g] != SHAPE_OTHER:
+        if isinstance(obj.geometry, coal.ConvexBase) and g != pairs.obstacle_id:
+            shape_kind[g] = SHAPE_HULL  # points: geometry frame → the proxy's frame
+            points = np.array(obj.geometry.points(), dtype=float)
+            hull.append((points - proxy.offset.translation) @ proxy.offset.rotation)
+            hull_start[-1] += len(points)
+        elif shape_kind[g] != SHAPE_OTHER:
             shape_size[g] = size
         shape_R[g] = placement.rotation
         shape_p[g] = placement.translation
@@ -300,6 +320,8 @@ def proxy_table(pairs: ClearancePairs, use_gjk: bool) -> dict[str, object]:
         "shape_p": shape_p,
         "shape_kind": shape_kind,
         "shape_size": shape_size,
+        "hull_points": _c(np.concatenate(hull)),
+        "hull_start": _c(hull_start, np.int64),
         "pair_first": _c([a for a, _ in pairs.pairs], np.int64),
         "pair_second": _c([b for _, b in pairs.pairs], np.int64),
         "pair_joints": pairs.pair_joints,

@@ -18,6 +18,7 @@ from space_teleop.planner.planner import SOLVER_NAMES, Planner
 from space_teleop.planner.simulator import Simulator
 
 finite = st.floats(min_value=-10.0, max_value=10.0, allow_nan=False)
+NO_POINTS = np.zeros((0, 3))  # a primitive's hull points (none)
 
 
 # --- linear algebra ---------------------------------------------------------------
@@ -236,15 +237,18 @@ def test_broad_phase_never_misses_a_pair(robot):
 def test_capsule_proxies_bound_the_panda_meshes(panda_on_bus):
     """The stock Panda's meshes behind their fitted capsules (mesh–box, mesh–sphere and
     mesh–mesh pairs, the last through the capsule–capsule bound): no pair in the buffer
-    is missed, every bound is below coal's distance, and far pairs skip coal."""
+    is missed, every bound is below coal's distance, far pairs skip the exact query and
+    pairs in the buffer get it compiled (GJK on the meshes' hulls): coal only for
+    touching or overlapping shapes (random configurations make some)."""
     from space_teleop.planner.kernels.distance import PROXY_BOX, PROXY_CAPSULE, PROXY_SPHERE
 
     tables = Planner(panda_on_bus).table_arrays
     kinds = set(tables["b_kind"].tolist())
     assert {PROXY_BOX, PROXY_CAPSULE, PROXY_SPHERE} <= kinds
-    _, flagged = _check_broad_phase(panda_on_bus, configurations=25)
+    exact, flagged = _check_broad_phase(panda_on_bus, configurations=25)
     pairs = tables["proxy_a"].size
-    assert 0 < flagged < 0.5 * 25 * pairs  # coal only for what the capsules cannot exclude
+    assert exact > 20  # mesh pairs in their buffer: the hulls' GJK, compiled
+    assert flagged < 0.1 * 25 * pairs  # coal only for touching shapes
 
 
 def test_segment_distance_matches_coal_capsules():
@@ -311,7 +315,9 @@ def test_gjk_matches_coal():
         cA = rng.normal(scale=0.2, size=3)
         cB = cA + rng.normal(scale=0.8, size=3)
         out, guess = np.zeros(9), np.zeros(3)
-        ok, d = gjk_distance(ka, sa, cA, RA, kb, sb, cB, RB, 1e-10, out, guess)
+        ok, d = gjk_distance(
+            ka, sa, cA, RA, NO_POINTS, kb, sb, cB, RB, NO_POINTS, 1e-10, out, guess
+        )
         result = coal.DistanceResult()
         d_ref = coal.distance(
             ga, coal.Transform3s(RA, cA), gb, coal.Transform3s(RB, cB), request, result
@@ -325,9 +331,61 @@ def test_gjk_matches_coal():
         np.testing.assert_allclose(out[0:3], result.getNearestPoint1(), atol=1e-4)
         np.testing.assert_allclose(out[3:6], result.getNearestPoint2(), atol=1e-4)
         np.testing.assert_allclose(out[6:9], result.normal, atol=1e-4)
-        ok2, d2 = gjk_distance(ka, sa, cA, RA, kb, sb, cB, RB, 1e-10, np.zeros(9), guess)
+        ok2, d2 = gjk_distance(
+            ka, sa, cA, RA, NO_POINTS, kb, sb, cB, RB, NO_POINTS, 1e-10, np.zeros(9), guess
+        )
         assert ok2 and d2 == pytest.approx(d, abs=2e-10)
     assert separated > 1500 and refused > 50
+
+
+def test_gjk_on_mesh_hulls_matches_coal(panda_on_bus):
+    """The Panda's link hulls (coal's qhull of each collision mesh) against each other
+    and against random primitives, 1 500 seeded poses: separated pairs to 5e-10 m and
+    witnesses to 1e-4 m as above, touching ones refused; the hull of a convex mesh is
+    the mesh (example-robot-data's collision meshes are convex: every vertex is on it)."""
+    import coal
+
+    from space_teleop.planner.constraints.clearance import convex_hull
+    from space_teleop.planner.kernels.gjk import SHAPE_HULL, gjk_distance
+
+    meshes = [
+        o.geometry for o in panda_on_bus.collision_model.geometryObjects
+        if isinstance(o.geometry, coal.BVHModelBase)
+    ]  # fmt: skip
+    hulls = [convex_hull(m) for m in meshes]
+    assert all(h.num_points == m.num_vertices for h, m in zip(hulls, meshes, strict=True))
+    points = [np.array(h.points(), dtype=float) for h in hulls]
+    rng = np.random.default_rng(11)
+    request = coal.DistanceRequest()
+    request.gjk_tolerance = 1e-10
+    separated = refused = 0
+    for _ in range(1500):
+        i = int(rng.integers(len(hulls)))
+        if rng.random() < 0.5:
+            j = int(rng.integers(len(hulls)))
+            kb, sb, gb, pb = SHAPE_HULL, np.zeros(3), hulls[j], points[j]
+        else:
+            (kb, sb, gb), pb = _random_shape(rng), NO_POINTS
+        RA, RB = _rotation(rng), _rotation(rng)
+        cA = rng.normal(scale=0.1, size=3)
+        cB = cA + rng.normal(scale=0.25, size=3)
+        out = np.zeros(9)
+        ok, d = gjk_distance(
+            SHAPE_HULL, np.zeros(3), cA, RA, points[i], kb, sb, cB, RB, pb, 1e-10, out, np.zeros(3)
+        )
+        result = coal.DistanceResult()
+        d_ref = coal.distance(
+            hulls[i], coal.Transform3s(RA, cA), gb, coal.Transform3s(RB, cB), request, result
+        )
+        if not ok:
+            assert d_ref < 1e-6
+            refused += 1
+            continue
+        separated += 1
+        assert d == pytest.approx(d_ref, abs=5e-10)
+        np.testing.assert_allclose(out[0:3], result.getNearestPoint1(), atol=1e-4)
+        np.testing.assert_allclose(out[3:6], result.getNearestPoint2(), atol=1e-4)
+    assert separated > 700 and refused > 50
 
 
 def test_gjk_and_coal_give_the_same_commands(space_robot):

@@ -77,17 +77,29 @@ def _link_name(geometry_name: str) -> str:
     return stem if suffix.isdigit() else geometry_name
 
 
+def convex_hull(mesh: coal.BVHModelBase) -> coal.ConvexBase:
+    """The convex hull of a mesh's vertices (coal's qhull), in the mesh's frame."""
+    mesh.buildConvexHull(False, "Qt")
+    return mesh.convex
+
+
 class ClearancePairs:
     """The collision pairs a robot is checked for, their names and coal's exact queries.
 
-    The geometry model is the robot's collision model plus a sphere for the obstacle
-    (its placement and radius follow the targets).
+    The geometry model is the robot's collision model, each mesh replaced by its convex
+    hull (distances are to the hull: at most the mesh's, equal for a convex mesh such as
+    example-robot-data's collision meshes; coal's GJK on a hull costs microseconds where
+    a mesh's BVH costs a hundred), plus a sphere for the obstacle (its placement and
+    radius follow the targets).
     """
 
     def __init__(self, robot: RobotModel, obstacle_radius: float = 0.25) -> None:
         self.robot = robot
         model = robot.model
         self.geometry = robot.collision_model.copy()
+        for obj in self.geometry.geometryObjects:
+            if isinstance(obj.geometry, coal.BVHModelBase) and obj.geometry.num_vertices >= 4:
+                obj.geometry = convex_hull(obj.geometry)
         self._radius = float(obstacle_radius)
         self._center: tuple[float, ...] = (0.0, 0.0, 0.0)
         obstacle = pin.GeometryObject("obstacle", 0, pin.SE3.Identity(), coal.Sphere(self._radius))

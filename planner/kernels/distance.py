@@ -258,8 +258,9 @@ def clearance_distances(
     ``a_size[k, 1]``, 0: a sphere), side ``b`` (``b_kind[k]``) a box (half sides
     ``b_size[k]``), a capsule (radius, half length) or a sphere (radius
     ``b_size[k, 0]``); if the bound is below
-    ``threshold`` the pair's exact distance comes from GJK (``use_gjk``, primitives
-    only, warm-started from ``gjk_guess[k]``) or, failing that, is flagged for coal.
+    ``threshold`` the pair's exact distance comes from GJK (``use_gjk``: primitives and
+    the convex hulls of meshes, warm-started from ``gjk_guess[k]``) or, failing that
+    (touching shapes, other geometry), is flagged for coal.
     Fills ``distance (m,)``, ``witness (m, 9)`` and ``needs_exact (m,)`` and returns how
     many pairs need coal; witness rows hold the first body's point, the second's, and
     the unit normal first → second (coal's convention). ``t``: the robot's tables
@@ -336,9 +337,15 @@ def clearance_distances(
             distance[k] = _segment_point(ca, rotations[a], hl, centers[b]) - ra - rb
         if distance[k] < threshold:
             if use_gjk and shape_kind[g1] != SHAPE_OTHER and shape_kind[g2] != SHAPE_OTHER:
+                size1, size2 = shape_size[g1], shape_size[g2]
+                if g1 == obstacle:  # sized by the targets (a hull's pair with it lands here)
+                    size1 = np.array([obstacle_radius, 0.0, 0.0])
+                if g2 == obstacle:
+                    size2 = np.array([obstacle_radius, 0.0, 0.0])
+                h1, h2 = t.hull_start, t.hull_points
                 ok, d = gjk_distance(
-                    shape_kind[g1], shape_size[g1], centers[g1], rotations[g1],
-                    shape_kind[g2], shape_size[g2], centers[g2], rotations[g2],
+                    k1, size1, centers[g1], rotations[g1], h2[h1[g1] : h1[g1 + 1]],
+                    k2, size2, centers[g2], rotations[g2], h2[h1[g2] : h1[g2 + 1]],
                     GJK_TOLERANCE, witness[k], gjk_guess[k],
                 )  # fmt: skip
                 if ok:

@@ -1,4 +1,5 @@
-"""GJK distance between two separated convex primitives (sphere, box, cylinder, capsule).
+"""GJK distance between two separated convex shapes (sphere, box, cylinder, capsule, and
+the convex hull of a mesh given by its points).
 
 Gilbert–Johnson–Keerthi on the Minkowski difference ``A − B`` with exact support
 functions: the simplex's closest point to the origin is found by trying every face
@@ -17,8 +18,9 @@ import numpy as np
 
 from . import kernel
 
-# collision shapes (``ProxyTable.shape_kind``); OTHER shapes (meshes, ...) always go to coal
-SHAPE_SPHERE, SHAPE_BOX, SHAPE_CYLINDER, SHAPE_CAPSULE, SHAPE_OTHER = 0, 1, 2, 3, 4
+# collision shapes (``RobotTables.shape_kind``): HULL is a mesh's convex hull (its points in
+# ``RobotTables.hull_points``); OTHER shapes (cones, octrees, ...) always go to coal
+SHAPE_SPHERE, SHAPE_BOX, SHAPE_CYLINDER, SHAPE_CAPSULE, SHAPE_OTHER, SHAPE_HULL = 0, 1, 2, 3, 4, 5
 
 MAX_ITERATIONS = 128
 _SUBSETS = (  # bit masks of the non-empty subsets of 4 points, small first
@@ -27,13 +29,22 @@ _SUBSETS = (  # bit masks of the non-empty subsets of 4 points, small first
 
 
 @kernel
-def support(kind: int, size: np.ndarray, center: np.ndarray, R: np.ndarray, d: np.ndarray, out):
-    """The shape's farthest point in world direction ``d`` (written to ``out``)."""
+def support(kind: int, size: np.ndarray, center: np.ndarray, R: np.ndarray, d: np.ndarray, out,
+            points: np.ndarray):  # fmt: skip
+    """The shape's farthest point in world direction ``d`` (written to ``out``); ``points``
+    (p, 3): a hull's points in the shape frame (ignored by the primitives)."""
     lx = R[0, 0] * d[0] + R[1, 0] * d[1] + R[2, 0] * d[2]
     ly = R[0, 1] * d[0] + R[1, 1] * d[1] + R[2, 1] * d[2]
     lz = R[0, 2] * d[0] + R[1, 2] * d[1] + R[2, 2] * d[2]
     sx = sy = sz = 0.0
-    if kind == SHAPE_BOX:
+    if kind == SHAPE_HULL:  # the vertex farthest along d (a hull has ~100 points: a scan)
+        best = -np.inf
+        for i in range(points.shape[0]):
+            value = points[i, 0] * lx + points[i, 1] * ly + points[i, 2] * lz
+            if value > best:
+                best = value
+                sx, sy, sz = points[i, 0], points[i, 1], points[i, 2]
+    elif kind == SHAPE_BOX:
         sx = size[0] if lx >= 0.0 else -size[0]
         sy = size[1] if ly >= 0.0 else -size[1]
         sz = size[2] if lz >= 0.0 else -size[2]
@@ -152,8 +163,9 @@ def _solve_small(G: np.ndarray, rhs: np.ndarray, m: int, out: np.ndarray) -> boo
 
 
 @kernel
-def gjk_distance(kA, sA, cA, RA, kB, sB, cB, RB, tol: float, out: np.ndarray, guess):
-    """``(ok, distance)`` between separated shapes A and B; ``out`` gets A's witness
+def gjk_distance(kA, sA, cA, RA, vA, kB, sB, cB, RB, vB, tol: float, out: np.ndarray, guess):
+    """``(ok, distance)`` between separated shapes A and B (``vA``, ``vB``: hull points, see
+    :func:`support`); ``out`` gets A's witness
     point, B's, and the unit normal A → B (coal's layout). ``ok`` is False for shapes
     that touch or overlap, or when GJK did not converge (ask coal then).
 
@@ -181,8 +193,8 @@ def gjk_distance(kA, sA, cA, RA, kB, sB, cB, RB, tol: float, out: np.ndarray, gu
     for _ in range(MAX_ITERATIONS):
         for i in range(3):
             neg[i] = -v[i]
-        support(kA, sA, cA, RA, neg, a)
-        support(kB, sB, cB, RB, v, b)
+        support(kA, sA, cA, RA, neg, a, vA)
+        support(kB, sB, cB, RB, v, b, vB)
         w0, w1, w2 = a[0] - b[0], a[1] - b[1], a[2] - b[2]
         vv = v[0] * v[0] + v[1] * v[1] + v[2] * v[2]
         if n > 0:
