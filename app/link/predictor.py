@@ -1,0 +1,298 @@
+"""The predictive display's phantom: the robot's own loop, run ahead on the operator's side.
+
+The operator sees telemetry that is ``delay_down`` old, and a command sent now takes
+effect ``delay_up`` later. The phantom (Bejczy's predictive display) shows the state the
+robot will have when a command sent now arrives: it takes the newest telemetry (the
+robot's :class:`~..loop.messages.Snapshot` at robot time ``t_r``), replays the commands
+still in flight at the ticks they will arrive, and steps the robot's law to the
+operator's ``t + delay_up``. With no jitter and no drops that is exactly the telemetry the
+operator will receive one round trip later (the law is deterministic).
+
+Exactly the robot's law: the phantom is a :class:`~..loop.control.ControlLoop`, stepped
+with :meth:`~..loop.control.ControlLoop.run_steps` (no thread, no clock), restored from
+the telemetry with :meth:`~..loop.control.ControlLoop.restore` (state, previous command,
+targets, settings, solver, bounds, pause), and fed the same validated
+:class:`~..loop.messages.Command` objects the robot gets. The only planner state a step
+carries over is the previous command, which ``restore`` takes over; the phantom loop
+skips the teaching and momentum figures (they do not feed back into the state) and the
+comparison robot (``ghost`` commands are not replayed).
+
+Ticks: the loop applies pending commands at the start of a tick; tick ``k`` runs at
+simulated time ``k·dt``. A message whose arrival time is ``t`` is taken at the first tick
+``k`` with ``t <= k·dt + TICK_TOLERANCE_S`` (:func:`due_tick`); the session's robot side
+delivers with the same comparison (:func:`tick_deadline`), so robot and phantom agree on
+the tick of every command bit for bit.
+
+A preset motion in progress is not part of a snapshot (``restore`` stops it), so the
+telemetry carries it (:class:`MotionState`), read from and written to the loop's
+private motion fields (:func:`motion_state`, :func:`restore_telemetry`).
+"""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+from typing import NamedTuple
+
+import numpy as np
+import pinocchio as pin
+
+from space_teleop.planner.model import RobotModel
+from space_teleop.planner.types import PlannerSettings, Targets
+
+from ..loop.control import ControlLoop
+from ..loop.messages import Command, Motion, Snapshot
+from ..loop.robot import PlannerFactory
+
+TICK_TOLERANCE_S = 1e-9  # [s] an arrival this close after a tick counts as on it
+_NEVER = 10**12  # teaching/momentum period of the phantom: never (they do not feed back)
+
+
+def tick_deadline(k: int, dt: float) -> float:
+    """The latest arrival time [s] taken at tick ``k`` (deliver with this ``t_now``)."""
+    return k * dt + TICK_TOLERANCE_S
+
+
+def due_tick(t_arrival_s: float, dt: float) -> int:
+    """The first tick ``k >= 0`` with ``t_arrival_s <= tick_deadline(k, dt)``."""
+    k = max(0, math.ceil((t_arrival_s - TICK_TOLERANCE_S) / dt))
+    while k > 0 and t_arrival_s <= tick_deadline(k - 1, dt):
+        k -= 1
+    while t_arrival_s > tick_deadline(k, dt):
+        k += 1
+    return k
+
+
+class SentCommand(NamedTuple):
+    """A command as the operator sent it (what travels the uplink)."""
+
+    id: int  # 1, 2, ...: order of sending
+    t_sent_s: float  # [s] operator time
+    command: Command
+
+
+class MotionState(NamedTuple):
+    """A target motion in progress at the robot (not part of a :class:`Snapshot`)."""
+
+    motion: Motion
+    start_s: float  # [s] robot time the motion started
+    base: Targets  # the targets it started from
+
+
+class Telemetry(NamedTuple):
+    """What travels the downlink: the robot's snapshot and what it has taken."""
+
+    snapshot: Snapshot
+    # Highest command id the robot had taken before this snapshot (0: none). The uplink
+    # keeps order, so every command with a lower id was taken too, or was lost.
+    last_command_id: int
+    motion: MotionState | None
+
+
+def motion_state(loop: ControlLoop) -> MotionState | None:
+    """The loop's motion in progress (reads private fields; see the module doc)."""
+    if loop._motion is None:
+        return None
+    return MotionState(loop._motion, float(loop._motion_start), loop._motion_base.copy())
+
+
+def telemetry_of(loop: ControlLoop, last_command_id: int) -> Telemetry:
+    """The telemetry a robot loop sends after its latest tick."""
+    return Telemetry(loop.snapshot, int(last_command_id), motion_state(loop))
+
+
+def restore_telemetry(loop: ControlLoop, telemetry: Telemetry) -> None:
+    """Continue ``loop`` from ``telemetry``: its snapshot, its motion, no ghost."""
+    loop.restore(telemetry.snapshot)
+    loop.ghost = None
+    if telemetry.motion is not None:
+        loop._motion = telemetry.motion.motion
+        loop._motion_start = telemetry.motion.start_s
+        loop._motion_base = telemetry.motion.base.copy()
+
+
+class Pose(NamedTuple):
+    p_world_ee: np.ndarray  # (3,) [m]
+    R_world_ee: np.ndarray  # (3, 3)
+    R_world_base: np.ndarray  # (3, 3)
+
+
+class PoseDifference(NamedTuple):
+    """Predicted vs received (what the panel shows)."""
+
+    ee_position_m: float  # [m] ‖p_a − p_b‖
+    ee_attitude_rad: float  # [rad] angle of R_a^T R_b
+    base_attitude_rad: float  # [rad]
+
+
+class PoseReader:
+    """End-effector and base pose of a configuration ``q`` (own pinocchio data)."""
+
+    def __init__(self, robot: RobotModel) -> None:
+        self.robot = robot
+        self._data = robot.model.createData()
+
+    def pose(self, q: np.ndarray) -> Pose:
+        model, data = self.robot.model, self._data
+        pin.framesForwardKinematics(model, data, np.ascontiguousarray(q, dtype=float))
+        T_ee = data.oMf[self.robot.ee_frame_id]
+        return Pose(T_ee.translation.copy(), T_ee.rotation.copy(), data.oMi[1].rotation.copy())
+
+    def difference(self, q_a: np.ndarray, q_b: np.ndarray) -> PoseDifference:
+        a, b = self.pose(q_a), self.pose(q_b)
+        return PoseDifference(
+            float(np.linalg.norm(a.p_world_ee - b.p_world_ee)),
+            _angle(a.R_world_ee, b.R_world_ee),
+            _angle(a.R_world_base, b.R_world_base),
+        )
+
+
+def _angle(R_a: np.ndarray, R_b: np.ndarray) -> float:
+    """Rotation angle [rad] between two attitudes (log map: exact near zero)."""
+    return float(np.linalg.norm(pin.log3(R_a.T @ R_b)))
+
+
+class Predictor:
+    """The phantom robot on the operator's side.
+
+    Tell it what the operator sends (:meth:`sent`) and what arrives (:meth:`received`);
+    :meth:`predict` returns the phantom's snapshot for operator time ``t``: the robot's
+    state at the tick a command sent at ``t`` will be taken (``due_tick(t + delay_up)``).
+
+    ``resync_every_s``: the phantom restarts from the newest telemetry when that is at
+    least this much newer (robot time) than the one it last started from; in between it
+    runs on from its own state, one operator frame's worth of steps per call, as a
+    second robot would. 0 restarts from every new telemetry (each call then replays a
+    whole round trip of steps: exact under jitter and drops too, but costly for long
+    delays). Without jitter and drops both give the same states.
+
+    ``jitter_up_s``: the uplink's jitter bound. A command that telemetry does not
+    acknowledge although the robot must have taken it by then (``t_sent + delay_up +
+    jitter_up`` before the snapshot) is known lost: the in-order acknowledgement cannot
+    tell that of the last commands sent, nothing newer having arrived.
+
+    The constructor's robot, rate, settings, ``q0`` and ``h0`` must be the robot's (the
+    phantom starts as the robot does, before any telemetry, and a replayed ``reset``
+    goes back to ``q0``).
+    """
+
+    def __init__(
+        self,
+        robot: RobotModel,
+        *,
+        delay_up_s: float,
+        rate: float = 1000.0,
+        settings: PlannerSettings | None = None,
+        q0: np.ndarray | None = None,
+        h0: np.ndarray | None = None,
+        planner_factory: PlannerFactory | None = None,
+        resync_every_s: float = 0.0,
+        jitter_up_s: float = 0.0,
+    ) -> None:
+        self.delay_up_s = float(delay_up_s)
+        self.jitter_up_s = float(jitter_up_s)
+        self.resync_every_s = float(resync_every_s)
+        self.phantom = ControlLoop(
+            robot,
+            rate=rate,
+            settings=settings,
+            q0=q0,
+            h0=h0,
+            planner_factory=planner_factory,
+            teaching_every=_NEVER,
+            momentum_every=_NEVER,
+        )
+        self.dt = self.phantom.dt  # [s]
+        self._pending: deque[SentCommand] = deque()  # sent, not known taken or lost
+        self._base = telemetry_of(self.phantom, 0)  # the phantom started from this
+        self._latest: Telemetry | None = None  # newest telemetry received
+        self._applied = 0  # highest command id the phantom has taken
+        self.restores = 0  # how often the phantom restarted from telemetry
+
+    # ------------------------------------------------------------------ inputs
+
+    def sent(self, command: SentCommand) -> None:
+        """Record a command the operator has just put on the uplink (ids increasing)."""
+        if self._pending and command.id <= self._pending[-1].id:
+            raise ValueError(
+                f"command ids must increase ({command.id} after {self._pending[-1].id})"
+            )
+        self._pending.append(command)
+
+    def received(self, telemetry: Telemetry) -> None:
+        """Record telemetry that has arrived (older than the newest: ignored)."""
+        if self._latest is None or telemetry.snapshot.seq >= self._latest.snapshot.seq:
+            self._latest = telemetry
+
+    @property
+    def latest(self) -> Telemetry | None:
+        """The newest telemetry received (None before the first)."""
+        return self._latest
+
+    def in_flight(self) -> list[SentCommand]:
+        """Commands sent and not yet known to be taken by the robot (or lost), oldest
+        first: what a command-queue display lists."""
+        if self._latest is None:
+            return list(self._pending)
+        return [c for c in self._pending if not self._settled(c, self._latest)]
+
+    def _settled(self, command: SentCommand, telemetry: Telemetry) -> bool:
+        """Taken before ``telemetry`` (acknowledged), or lost (overdue: it would have been
+        taken before that snapshot)."""
+        latest_tick = due_tick(command.t_sent_s + self.delay_up_s + self.jitter_up_s, self.dt)
+        return command.id <= telemetry.last_command_id or latest_tick < telemetry.snapshot.seq
+
+    # ------------------------------------------------------------------ prediction
+
+    def target_tick(self, t_op_s: float) -> int:
+        """The robot tick a command sent at operator time ``t_op_s`` [s] is taken."""
+        return due_tick(t_op_s + self.delay_up_s, self.dt)
+
+    def predict(self, t_op_s: float) -> Snapshot:
+        """The phantom's snapshot for operator time ``t_op_s`` [s] (robot time
+        ``target_tick(t_op_s)·dt``)."""
+        target = self.target_tick(t_op_s)
+        latest = self._latest
+        if latest is not None and latest is not self._base:
+            age = latest.snapshot.t - self._base.snapshot.t
+            behind = target < self.phantom.steps  # asked for the past: start again
+            if (age >= self.resync_every_s - TICK_TOLERANCE_S or behind) and (
+                latest.snapshot.seq <= target
+            ):
+                self._restart(latest)
+        if target < self.phantom.steps:
+            raise ValueError(
+                f"cannot predict robot tick {target}: the phantom is at {self.phantom.steps} "
+                "and no telemetry that old is kept"
+            )
+        self._advance(target)
+        return self.phantom.snapshot
+
+    def _restart(self, telemetry: Telemetry) -> None:
+        restore_telemetry(self.phantom, telemetry)
+        self._base = telemetry
+        # Settled commands form a prefix (ids and send times increase): never replayed.
+        self._applied = telemetry.last_command_id
+        while self._pending and self._settled(self._pending[0], telemetry):
+            self._applied = max(self._applied, self._pending.popleft().id)
+        self.restores += 1
+
+    def due(self, command: SentCommand) -> int:
+        """The tick the phantom takes ``command`` (its nominal arrival: no jitter)."""
+        return due_tick(command.t_sent_s + self.delay_up_s, self.dt)
+
+    def _advance(self, target: int) -> None:
+        """Step the phantom to tick ``target``, taking each command at its due tick
+        (one that is overdue, held up by jitter, at the next tick)."""
+        loop = self.phantom
+        commands = [c for c in self._pending if c.id > self._applied]
+        i = 0
+        while loop.steps < target:
+            k = loop.steps
+            while i < len(commands) and self.due(commands[i]) <= k:
+                if commands[i].command.name != "ghost":  # the phantom has no comparison robot
+                    loop.submit(commands[i].command)
+                self._applied = commands[i].id
+                i += 1
+            next_due = target if i == len(commands) else min(target, self.due(commands[i]))
+            loop.run_steps(max(1, next_due - k))
