@@ -156,6 +156,26 @@ def test_reset_and_solver_switch_in_flight_arrive_in_order_at_their_time(
     assert len(errors) >= 40 and errors[:, 0].max() <= TOL_M and errors[:, 2].max() <= TOL_RAD
 
 
+def test_pause_and_single_steps_in_flight(space_robot: RobotModel) -> None:
+    """Paused ticks run the robot's clock but not its steps: the phantom keeps both."""
+    session = start_session(space_robot)
+    p0 = session.robot_loop.snapshot.targets.p_world_ee.copy()
+    script = [
+        ScriptStep(0.0, lambda op: op.update_targets(p_world_ee=p0 + [0.0, 0.1, 0.0])),
+        ScriptStep(0.40, lambda op: op.pause()),
+        ScriptStep(0.60, lambda op: op.single_step(25)),
+        ScriptStep(0.80, lambda op: op.resume()),
+    ]
+    frames = session.run(1.8, script, frame_every_s=0.02)
+    by_tick = {tel.tick: tel.snapshot for _, tel in session.received_log}
+    assert by_tick[701].paused and by_tick[701].seq == 700  # paused at tick 700
+    assert by_tick[900].seq == 700 and by_tick[901].seq == 725  # 25 single steps at tick 900
+    assert by_tick[1100].seq == 725 and by_tick[1101].seq == 726 and not by_tick[1101].paused
+    errors = identity_errors(space_robot, session, frames, UP + DOWN)
+    assert len(errors) >= 50 and errors[:, 3].max() == 0.0
+    assert any(f.predicted.paused for f in frames)
+
+
 def test_robot_loop_runs_unaffected_only_later(space_robot: RobotModel) -> None:
     """The robot's law is the same with and without delay: the same commands taken
     ``delay_up`` later give the same trajectory shifted by ``delay_up``."""
@@ -222,11 +242,11 @@ def test_jitter_and_drops_keep_order_and_the_phantom_recovers(space_robot: Robot
         )
     assert session.predictor.in_flight() == []  # all acknowledged (taken or lost)
     # Once nothing is in flight the phantom is the robot's own future again.
-    snaps = {tel.snapshot.seq: tel.snapshot.q for _, tel in session.received_log}
-    late = [f for f in frames if f.t_s >= 1.2 and f.predicted.seq in snaps]
+    snaps = {tel.tick: tel.snapshot.q for _, tel in session.received_log}
+    late = [f for f in frames if f.t_s >= 1.2 and f.predicted_tick in snaps]
     assert len(late) >= 6  # frames whose predicted tick came down (30 % are lost)
     for f in late:
-        assert np.abs(f.predicted.q - snaps[f.predicted.seq]).max() < 1e-9
+        assert np.abs(f.predicted.q - snaps[f.predicted_tick]).max() < 1e-9
 
 
 def test_zero_delay_phantom_is_the_latest_telemetry(space_robot: RobotModel) -> None:
@@ -234,7 +254,7 @@ def test_zero_delay_phantom_is_the_latest_telemetry(space_robot: RobotModel) -> 
     p0 = session.robot_loop.snapshot.targets.p_world_ee.copy()
     frames = session.run(0.5, moves(p0), frame_every_s=0.05)
     for f in frames:
-        assert f.predicted.seq == f.received.snapshot.seq == f.tick
+        assert f.predicted_tick == f.received.tick == f.predicted.seq == f.tick
         assert np.array_equal(f.predicted.q, f.received.snapshot.q)
 
 

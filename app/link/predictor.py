@@ -17,11 +17,15 @@ carries over is the previous command, which ``restore`` takes over; the phantom 
 skips the teaching and momentum figures (they do not feed back into the state) and the
 comparison robot (``ghost`` commands are not replayed).
 
-Ticks: the loop applies pending commands at the start of a tick; tick ``k`` runs at
-simulated time ``k·dt``. A message whose arrival time is ``t`` is taken at the first tick
-``k`` with ``t <= k·dt + TICK_TOLERANCE_S`` (:func:`due_tick`); the session's robot side
-delivers with the same comparison (:func:`tick_deadline`), so robot and phantom agree on
-the tick of every command bit for bit.
+Ticks: the loop applies pending commands at the start of a tick; tick ``k`` of the
+robot's clock runs at simulated time ``k·dt``. That clock counts ticks, paused ones
+included, so it is not the loop's ``steps`` / ``t_sim`` (executed steps, which stand
+still while paused): the telemetry carries the clock tick (:attr:`Telemetry.tick`) and
+the phantom keeps its own (:attr:`Predictor.tick`). A message whose arrival time is
+``t`` is taken at the first tick ``k`` with ``t <= k·dt + TICK_TOLERANCE_S``
+(:func:`due_tick`); the session's robot side delivers with the same comparison
+(:func:`tick_deadline`), so robot and phantom agree on the tick of every command bit for
+bit.
 
 A preset motion in progress is not part of a snapshot (``restore`` stops it), so the
 telemetry carries it (:class:`MotionState`), read from and written to the loop's
@@ -82,6 +86,7 @@ class MotionState(NamedTuple):
 class Telemetry(NamedTuple):
     """What travels the downlink: the robot's snapshot and what it has taken."""
 
+    tick: int  # robot clock ticks run before the snapshot (sent at tick·dt)
     snapshot: Snapshot
     # Highest command id the robot had taken before this snapshot (0: none). The uplink
     # keeps order, so every command with a lower id was taken too, or was lost.
@@ -96,9 +101,9 @@ def motion_state(loop: ControlLoop) -> MotionState | None:
     return MotionState(loop._motion, float(loop._motion_start), loop._motion_base.copy())
 
 
-def telemetry_of(loop: ControlLoop, last_command_id: int) -> Telemetry:
-    """The telemetry a robot loop sends after its latest tick."""
-    return Telemetry(loop.snapshot, int(last_command_id), motion_state(loop))
+def telemetry_of(loop: ControlLoop, tick: int, last_command_id: int) -> Telemetry:
+    """The telemetry a robot loop sends after ``tick`` ticks of its clock."""
+    return Telemetry(int(tick), loop.snapshot, int(last_command_id), motion_state(loop))
 
 
 def restore_telemetry(loop: ControlLoop, telemetry: Telemetry) -> None:
@@ -204,7 +209,8 @@ class Predictor:
         )
         self.dt = self.phantom.dt  # [s]
         self._pending: deque[SentCommand] = deque()  # sent, not known taken or lost
-        self._base = telemetry_of(self.phantom, 0)  # the phantom started from this
+        self._base = telemetry_of(self.phantom, 0, 0)  # the phantom started from this
+        self.tick = 0  # the phantom's clock: ticks run (paused ones included)
         self._latest: Telemetry | None = None  # newest telemetry received
         self._applied = 0  # highest command id the phantom has taken
         self.restores = 0  # how often the phantom restarted from telemetry
@@ -221,7 +227,7 @@ class Predictor:
 
     def received(self, telemetry: Telemetry) -> None:
         """Record telemetry that has arrived (older than the newest: ignored)."""
-        if self._latest is None or telemetry.snapshot.seq >= self._latest.snapshot.seq:
+        if self._latest is None or telemetry.tick >= self._latest.tick:
             self._latest = telemetry
 
     @property
@@ -240,7 +246,7 @@ class Predictor:
         """Taken before ``telemetry`` (acknowledged), or lost (overdue: it would have been
         taken before that snapshot)."""
         latest_tick = due_tick(command.t_sent_s + self.delay_up_s + self.jitter_up_s, self.dt)
-        return command.id <= telemetry.last_command_id or latest_tick < telemetry.snapshot.seq
+        return command.id <= telemetry.last_command_id or latest_tick < telemetry.tick
 
     # ------------------------------------------------------------------ prediction
 
@@ -254,15 +260,14 @@ class Predictor:
         target = self.target_tick(t_op_s)
         latest = self._latest
         if latest is not None and latest is not self._base:
-            age = latest.snapshot.t - self._base.snapshot.t
-            behind = target < self.phantom.steps  # asked for the past: start again
-            if (age >= self.resync_every_s - TICK_TOLERANCE_S or behind) and (
-                latest.snapshot.seq <= target
-            ):
+            age = (latest.tick - self._base.tick) * self.dt  # [s]
+            behind = target < self.tick  # asked for the past: start again
+            due = age >= self.resync_every_s - TICK_TOLERANCE_S
+            if (due or behind) and latest.tick <= target:
                 self._restart(latest)
-        if target < self.phantom.steps:
+        if target < self.tick:
             raise ValueError(
-                f"cannot predict robot tick {target}: the phantom is at {self.phantom.steps} "
+                f"cannot predict robot tick {target}: the phantom is at {self.tick} "
                 "and no telemetry that old is kept"
             )
         self._advance(target)
@@ -271,6 +276,7 @@ class Predictor:
     def _restart(self, telemetry: Telemetry) -> None:
         restore_telemetry(self.phantom, telemetry)
         self._base = telemetry
+        self.tick = telemetry.tick
         # Settled commands form a prefix (ids and send times increase): never replayed.
         self._applied = telemetry.last_command_id
         while self._pending and self._settled(self._pending[0], telemetry):
@@ -287,12 +293,14 @@ class Predictor:
         loop = self.phantom
         commands = [c for c in self._pending if c.id > self._applied]
         i = 0
-        while loop.steps < target:
-            k = loop.steps
+        while self.tick < target:
+            k = self.tick
             while i < len(commands) and self.due(commands[i]) <= k:
                 if commands[i].command.name != "ghost":  # the phantom has no comparison robot
                     loop.submit(commands[i].command)
                 self._applied = commands[i].id
                 i += 1
             next_due = target if i == len(commands) else min(target, self.due(commands[i]))
-            loop.run_steps(max(1, next_due - k))
+            n = max(1, next_due - k)
+            loop.run_steps(n)  # n clock ticks: steps unless paused (or single steps)
+            self.tick += n

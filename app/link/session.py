@@ -47,6 +47,7 @@ class Frame(NamedTuple):
     t_s: float  # [s] operator time
     received: Telemetry | None  # newest telemetry that has arrived
     predicted: Snapshot | None  # the phantom (None when the session does not predict)
+    predicted_tick: int  # robot clock tick the phantom shows (-1: none)
 
 
 class OperatorCommands(LoopCommands):
@@ -63,8 +64,8 @@ class OperatorCommands(LoopCommands):
 class DelayedSession:
     """The real robot, the link and the phantom, stepped together at the loop's rate.
 
-    ``telemetry_every``: the robot sends a snapshot every this many steps (1: every
-    step). ``predict``: run the phantom on display frames (:meth:`run`).
+    ``telemetry_every``: the robot sends a snapshot every this many ticks (1: every
+    tick). ``predict``: run the phantom on display frames (:meth:`run`).
     ``record``: keep every received telemetry with its receipt tick
     (:attr:`received_log`) and every command the robot took with its tick
     (:attr:`taken_log`), for tests.
@@ -113,7 +114,7 @@ class DelayedSession:
         self._next_id = 1
         self._robot_last_id = 0  # highest command id the robot has taken
         self.latest: Telemetry | None = None  # newest telemetry at the operator
-        self.link.downlink.send(0.0, telemetry_of(self.robot_loop, 0))  # the initial state
+        self.link.downlink.send(0.0, telemetry_of(self.robot_loop, 0, 0))  # the initial state
 
     @property
     def t_s(self) -> float:
@@ -131,7 +132,7 @@ class DelayedSession:
 
     def _operator_receives(self) -> None:
         for telemetry in self.link.downlink.deliver(tick_deadline(self.tick, self.dt)):
-            if self.latest is None or telemetry.snapshot.seq >= self.latest.snapshot.seq:
+            if self.latest is None or telemetry.tick >= self.latest.tick:
                 self.latest = telemetry
             if self.predictor is not None:
                 self.predictor.received(telemetry)
@@ -146,8 +147,10 @@ class DelayedSession:
             if self.record:
                 self.taken_log.append((self.tick, sent))
         loop.run_steps(1)
-        if loop.steps % self.telemetry_every == 0:
-            self.link.downlink.send(loop.snapshot.t, telemetry_of(loop, self._robot_last_id))
+        tick = self.tick + 1  # the snapshot is the state at (tick + 1)·dt
+        if tick % self.telemetry_every == 0:
+            telemetry = telemetry_of(loop, tick, self._robot_last_id)
+            self.link.downlink.send(tick * self.dt, telemetry)
 
     def run(
         self,
@@ -173,8 +176,10 @@ class DelayedSession:
                 pending[i].action(self.operator)
                 i += 1
             if every is not None and self.tick % every == 0:
-                predicted = None if self.predictor is None else self.predictor.predict(self.t_s)
-                frames.append(Frame(self.tick, self.t_s, self.latest, predicted))
+                predicted, shown = None, -1
+                if self.predictor is not None:
+                    predicted, shown = self.predictor.predict(self.t_s), self.predictor.tick
+                frames.append(Frame(self.tick, self.t_s, self.latest, predicted, shown))
             self._robot_step()
             self.tick += 1
         return frames
