@@ -78,24 +78,33 @@ def test_due_tick_matches_the_deliver_deadline() -> None:
     assert due_tick(0.1 + 0.2, dt) == 300  # 0.30000000000000004 is on the tick
 
 
-@pytest.mark.parametrize("resync_every_s", [0.0, 0.25], ids=["restart-every-frame", "run-on"])
+@pytest.mark.parametrize(
+    ("verify", "frame_every_s"),
+    [(False, 0.05), (True, 0.01)],
+    ids=["restart-every-frame", "check-and-run-on"],
+)
 def test_phantom_equals_the_telemetry_received_one_round_trip_later(
-    space_robot: RobotModel, resync_every_s: float
+    space_robot: RobotModel, verify: bool, frame_every_s: float
 ) -> None:
-    session = start_session(space_robot, resync_every_s=resync_every_s)
+    session = start_session(space_robot, verify=verify)
     p0 = session.robot_loop.snapshot.targets.p_world_ee.copy()
-    frames = session.run(2.2, moves(p0), frame_every_s=0.05 if resync_every_s == 0 else 0.01)
+    frames = session.run(2.2, moves(p0), frame_every_s=frame_every_s)
     errors = identity_errors(space_robot, session, frames, UP + DOWN)
+    predictor = session.predictor
     assert len(errors) >= 30
     print(
         f"\nidentity error, max over {len(errors)} frames: EE {errors[:, 0].max():.3g} m, "
         f"EE attitude {errors[:, 1].max():.3g} rad, base {errors[:, 2].max():.3g} rad, "
-        f"|Δq| {errors[:, 3].max():.3g}; restores {session.predictor.restores}"
+        f"|Δq| {errors[:, 3].max():.3g}; checks {predictor.checks}, "
+        f"restores {predictor.restores}"
     )
     assert errors[:, 0].max() <= TOL_M
     assert errors[:, 1].max() <= TOL_RAD and errors[:, 2].max() <= TOL_RAD
-    if resync_every_s > 0:  # it ran on from its own state most of the time
-        assert session.predictor.restores < len(frames) / 5
+    with_news = sum(f.received is not None and f.received.tick > 0 for f in frames)
+    if verify:  # every check found the phantom on track: it never restarted
+        assert predictor.checks == with_news and predictor.restores == 0
+    else:  # restarted from the newest telemetry every frame, replaying the uplink
+        assert predictor.restores == with_news
 
     # Not a tautology: the phantom is well ahead of what the operator has received...
     reader = PoseReader(space_robot)
@@ -196,15 +205,16 @@ def test_robot_loop_runs_unaffected_only_later(space_robot: RobotModel) -> None:
 
 def test_preset_motion_in_flight_is_predicted(space_robot: RobotModel) -> None:
     """A running preset is not in a snapshot: the telemetry carries it to the phantom."""
-    session = start_session(space_robot, resync_every_s=0.1)
+    session = start_session(space_robot, resync_every_s=0.25, verify=False)  # restarts
 
     def start_circle(op) -> None:
         op.start_preset("circle", session.latest.snapshot.result.p_world_joints[0])
 
-    frames = session.run(2.0, [ScriptStep(0.25, start_circle)], frame_every_s=0.02)
+    frames = session.run(2.0, [ScriptStep(0.25, start_circle)], frame_every_s=0.05)
     assert session.taken_log[0][0] == 550 and session.latest.motion is not None
+    assert session.predictor.restores >= 4  # from telemetry taken during the motion
     errors = identity_errors(space_robot, session, frames, UP + DOWN)
-    assert len(errors) >= 60 and errors[:, 0].max() <= TOL_M and errors[:, 2].max() <= TOL_RAD
+    assert len(errors) >= 25 and errors[:, 0].max() <= TOL_M and errors[:, 2].max() <= TOL_RAD
     moved = PoseReader(space_robot).difference(frames[-1].predicted.q, session.robot_loop.q0)
     assert moved.ee_position_m > 0.005
 
@@ -233,6 +243,7 @@ def test_jitter_and_drops_keep_order_and_the_phantom_recovers(space_robot: Robot
         for i in range(30)
     ]
     frames = session.run(2.5, script, frame_every_s=0.05)
+    assert session.predictor.restores >= 3  # mispredictions were seen and corrected
     ids = [sent.id for _, sent in session.taken_log]
     assert ids == sorted(ids) and len(set(ids)) == len(ids)
     assert 0 < 30 - len(ids) == session.link.uplink.dropped  # some lost, the rest in order

@@ -157,24 +157,41 @@ def _angle(R_a: np.ndarray, R_b: np.ndarray) -> float:
     return float(np.linalg.norm(pin.log3(R_a.T @ R_b)))
 
 
+class _State(NamedTuple):
+    """What the phantom checks a telemetry against (its own state at that tick)."""
+
+    q: np.ndarray
+    dtheta: np.ndarray
+    last_command_id: int
+    paused: bool
+
+
 class Predictor:
     """The phantom robot on the operator's side.
 
     Tell it what the operator sends (:meth:`sent`) and what arrives (:meth:`received`);
     :meth:`predict` returns the phantom's snapshot for operator time ``t``: the robot's
     state at the tick a command sent at ``t`` will be taken (``due_tick(t + delay_up)``).
+    Between calls it runs on from its own state (one operator frame's worth of steps per
+    call, as a second robot would).
 
-    ``resync_every_s``: the phantom restarts from the newest telemetry when that is at
-    least this much newer (robot time) than the one it last started from; in between it
-    runs on from its own state, one operator frame's worth of steps per call, as a
-    second robot would. 0 restarts from every new telemetry (each call then replays a
-    whole round trip of steps: exact under jitter and drops too, but costly for long
-    delays). Without jitter and drops both give the same states.
+    Checking and restarting: the phantom keeps its own state at every tick it passed
+    since the telemetry it is based on. When newer telemetry has arrived (and at least
+    ``resync_every_s`` of robot time since the last check), the phantom compares it with
+    its own state at that tick (``q``, ``θ̇``, commands taken, pause): equal within
+    ``tolerance`` (0: bit for bit) and it runs on; otherwise (jitter or a drop made it
+    take a command at another tick than the robot) it restarts from that telemetry,
+    replaying the commands still in flight: a round trip's worth of steps at once. With
+    ``verify=False`` it restarts at every check (the cost of a round trip per check;
+    the states are the same when nothing was mispredicted).
 
     ``jitter_up_s``: the uplink's jitter bound. A command that telemetry does not
     acknowledge although the robot must have taken it by then (``t_sent + delay_up +
     jitter_up`` before the snapshot) is known lost: the in-order acknowledgement cannot
     tell that of the last commands sent, nothing newer having arrived.
+
+    The phantom assumes every command arrives at its nominal time (``t_sent +
+    delay_up``): under jitter it is early by up to the jitter, until the next check.
 
     The constructor's robot, rate, settings, ``q0`` and ``h0`` must be the robot's (the
     phantom starts as the robot does, before any telemetry, and a replayed ``reset``
@@ -193,10 +210,14 @@ class Predictor:
         planner_factory: PlannerFactory | None = None,
         resync_every_s: float = 0.0,
         jitter_up_s: float = 0.0,
+        verify: bool = True,
+        tolerance: float = 0.0,
     ) -> None:
-        self.delay_up_s = float(delay_up_s)
-        self.jitter_up_s = float(jitter_up_s)
-        self.resync_every_s = float(resync_every_s)
+        self.delay_up_s = float(delay_up_s)  # [s]
+        self.jitter_up_s = float(jitter_up_s)  # [s]
+        self.resync_every_s = float(resync_every_s)  # [s]
+        self.verify = bool(verify)
+        self.tolerance = float(tolerance)  # [rad, m, rad/s]
         self.phantom = ControlLoop(
             robot,
             rate=rate,
@@ -209,11 +230,13 @@ class Predictor:
         )
         self.dt = self.phantom.dt  # [s]
         self._pending: deque[SentCommand] = deque()  # sent, not known taken or lost
-        self._base = telemetry_of(self.phantom, 0, 0)  # the phantom started from this
+        self._base = telemetry_of(self.phantom, 0, 0)  # the last telemetry checked
         self.tick = 0  # the phantom's clock: ticks run (paused ones included)
         self._latest: Telemetry | None = None  # newest telemetry received
         self._applied = 0  # highest command id the phantom has taken
-        self.restores = 0  # how often the phantom restarted from telemetry
+        self._history: dict[int, _State] = {0: self._state()}
+        self.checks = 0  # telemetry compared with the phantom's own state
+        self.restores = 0  # restarts from telemetry
 
     # ------------------------------------------------------------------ inputs
 
@@ -254,17 +277,23 @@ class Predictor:
         """The robot tick a command sent at operator time ``t_op_s`` [s] is taken."""
         return due_tick(t_op_s + self.delay_up_s, self.dt)
 
+    def due(self, command: SentCommand) -> int:
+        """The tick the phantom takes ``command`` (its nominal arrival: no jitter)."""
+        return due_tick(command.t_sent_s + self.delay_up_s, self.dt)
+
     def predict(self, t_op_s: float) -> Snapshot:
-        """The phantom's snapshot for operator time ``t_op_s`` [s] (robot time
-        ``target_tick(t_op_s)·dt``)."""
+        """The phantom's snapshot for operator time ``t_op_s`` [s] (robot clock tick
+        :attr:`tick` ``= target_tick(t_op_s)``)."""
         target = self.target_tick(t_op_s)
         latest = self._latest
-        if latest is not None and latest is not self._base:
+        if latest is not None and latest.tick > self._base.tick and latest.tick <= target:
             age = (latest.tick - self._base.tick) * self.dt  # [s]
             behind = target < self.tick  # asked for the past: start again
-            due = age >= self.resync_every_s - TICK_TOLERANCE_S
-            if (due or behind) and latest.tick <= target:
-                self._restart(latest)
+            if behind or age >= self.resync_every_s - TICK_TOLERANCE_S:
+                if not behind and self.verify and self._on_track(latest):
+                    self._checked(latest)
+                else:
+                    self._restart(latest)
         if target < self.tick:
             raise ValueError(
                 f"cannot predict robot tick {target}: the phantom is at {self.tick} "
@@ -272,6 +301,33 @@ class Predictor:
             )
         self._advance(target)
         return self.phantom.snapshot
+
+    def _state(self) -> _State:
+        snap = self.phantom.snapshot
+        return _State(snap.q.copy(), snap.dtheta.copy(), self._applied, bool(snap.paused))
+
+    def _on_track(self, telemetry: Telemetry) -> bool:
+        """The phantom was at ``telemetry``'s state at its tick."""
+        self.checks += 1
+        own = self._history.get(telemetry.tick)
+        if own is None:
+            return False
+        snap, tol = telemetry.snapshot, self.tolerance
+        return (
+            own.last_command_id == telemetry.last_command_id
+            and own.paused == bool(snap.paused)
+            and bool(np.all(np.abs(own.q - snap.q) <= tol))
+            and bool(np.all(np.abs(own.dtheta - snap.dtheta) <= tol))
+        )
+
+    def _checked(self, telemetry: Telemetry) -> None:
+        """``telemetry`` agrees: it becomes the base, older history and settled commands
+        are forgotten (settled ones the phantom has taken already)."""
+        self._base = telemetry
+        for tick in [k for k in self._history if k < telemetry.tick]:
+            del self._history[tick]
+        while self._pending and self._settled(self._pending[0], telemetry):
+            self._pending.popleft()
 
     def _restart(self, telemetry: Telemetry) -> None:
         restore_telemetry(self.phantom, telemetry)
@@ -281,11 +337,8 @@ class Predictor:
         self._applied = telemetry.last_command_id
         while self._pending and self._settled(self._pending[0], telemetry):
             self._applied = max(self._applied, self._pending.popleft().id)
+        self._history = {self.tick: self._state()}
         self.restores += 1
-
-    def due(self, command: SentCommand) -> int:
-        """The tick the phantom takes ``command`` (its nominal arrival: no jitter)."""
-        return due_tick(command.t_sent_s + self.delay_up_s, self.dt)
 
     def _advance(self, target: int) -> None:
         """Step the phantom to tick ``target``, taking each command at its due tick
@@ -294,13 +347,11 @@ class Predictor:
         commands = [c for c in self._pending if c.id > self._applied]
         i = 0
         while self.tick < target:
-            k = self.tick
-            while i < len(commands) and self.due(commands[i]) <= k:
+            while i < len(commands) and self.due(commands[i]) <= self.tick:
                 if commands[i].command.name != "ghost":  # the phantom has no comparison robot
                     loop.submit(commands[i].command)
                 self._applied = commands[i].id
                 i += 1
-            next_due = target if i == len(commands) else min(target, self.due(commands[i]))
-            n = max(1, next_due - k)
-            loop.run_steps(n)  # n clock ticks: steps unless paused (or single steps)
-            self.tick += n
+            loop.run_steps(1)  # one clock tick: a step unless paused (or single steps)
+            self.tick += 1
+            self._history[self.tick] = self._state()

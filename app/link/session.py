@@ -64,6 +64,7 @@ class OperatorCommands(LoopCommands):
 class DelayedSession:
     """The real robot, the link and the phantom, stepped together at the loop's rate.
 
+    ``resync_every_s``, ``verify``: the predictor's (:class:`~.predictor.Predictor`).
     ``telemetry_every``: the robot sends a snapshot every this many ticks (1: every
     tick). ``predict``: run the phantom on display frames (:meth:`run`).
     ``record``: keep every received telemetry with its receipt tick
@@ -83,6 +84,7 @@ class DelayedSession:
         planner_factory: PlannerFactory | None = None,
         telemetry_every: int = 1,
         resync_every_s: float = 0.0,
+        verify: bool = True,
         predict: bool = True,
         record: bool = False,
     ) -> None:
@@ -104,6 +106,7 @@ class DelayedSession:
                 planner_factory=planner_factory,
                 resync_every_s=resync_every_s,
                 jitter_up_s=self.link.settings.up.jitter_s,
+                verify=verify,
             )
         self.operator = OperatorCommands(self)
         self.telemetry_every = max(1, int(telemetry_every))
