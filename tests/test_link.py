@@ -198,3 +198,25 @@ def test_presets_carry_their_round_trip_and_source() -> None:
         s = LinkSettings.from_options(preset_name=p.name)
         assert s.round_trip_s == pytest.approx(p.round_trip_s, abs=1e-15)
     assert "Imaida" in preset("ETS-VII (7 s)").source
+
+
+def test_command_line_options_give_the_link_settings() -> None:
+    import argparse
+
+    from space_teleop.app.link.options import add_link_options, link_settings
+
+    parser = argparse.ArgumentParser()
+    add_link_options(parser)
+    assert link_settings(parser.parse_args([])) == LinkSettings()
+    s = link_settings(parser.parse_args(["--delay", "1.0", "--jitter", "0.1", "--link-seed", "3"]))
+    assert (s.up.delay_s, s.down.delay_s, s.up.jitter_s, s.seed) == (0.5, 0.5, 0.1, 3)
+    s = link_settings(parser.parse_args(["--delay-up", "0.3", "--delay-down", "0.2"]))
+    assert (s.up.delay_s, s.down.delay_s) == (0.3, 0.2)
+    s = link_settings(parser.parse_args(["--link-preset", "ISS via TDRSS (1 s)"]))
+    assert s.round_trip_s == 1.0
+    with pytest.raises(LinkSettingsError, match="either --delay"):
+        link_settings(parser.parse_args(["--delay", "1", "--delay-up", "0.2"]))
+    with pytest.raises(LinkSettingsError, match="drop rate"):
+        link_settings(parser.parse_args(["--drop-rate", "1"]))
+    with pytest.raises(SystemExit):
+        parser.parse_args(["--delay", "nan"])

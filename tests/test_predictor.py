@@ -190,10 +190,11 @@ def test_robot_loop_runs_unaffected_only_later(space_robot: RobotModel) -> None:
     ``delay_up`` later give the same trajectory shifted by ``delay_up``."""
 
     def trajectory(link: LinkSettings) -> dict[int, np.ndarray]:
-        session = DelayedSession(space_robot, link, predict=False, record=True)
+        session = DelayedSession(space_robot, link, predict=False)
         p0 = session.robot_loop.snapshot.targets.p_world_ee.copy()
-        session.run(1.2, moves(p0))
-        return {tel.snapshot.seq: tel.snapshot.q for _, tel in session.received_log}
+        states: dict[int, np.ndarray] = {}
+        session.run(1.2, moves(p0), on_tick=lambda tick, snap: states.update({tick + 1: snap.q}))
+        return states
 
     direct = trajectory(LinkSettings())
     delayed = trajectory(LinkSettings.from_options(delay_up=UP))

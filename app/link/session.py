@@ -161,12 +161,14 @@ class DelayedSession:
         script: Iterable[ScriptStep] = (),
         *,
         frame_every_s: float | None = None,
+        on_tick: Callable[[int, Snapshot], None] | None = None,
     ) -> list[Frame]:
         """Run ``duration_s`` [s] of simulated time; the operator's display frames.
 
         ``script``: actions at operator times (from the session's start; ones already
         past run at the first tick). A frame is taken every ``frame_every_s`` [s] (None:
-        none), with the phantom when the session predicts.
+        none), with the phantom when the session predicts. ``on_tick(tick, snapshot)``
+        sees the robot's own (undelayed) snapshot after each of its ticks (a trace).
         """
         steps = due_tick(self.t_s + duration_s, self.dt) - self.tick
         pending = sorted(script, key=lambda s: s.t_s)
@@ -184,5 +186,7 @@ class DelayedSession:
                     predicted, shown = self.predictor.predict(self.t_s), self.predictor.tick
                 frames.append(Frame(self.tick, self.t_s, self.latest, predicted, shown))
             self._robot_step()
+            if on_tick is not None:
+                on_tick(self.tick, self.robot_loop.snapshot)
             self.tick += 1
         return frames
