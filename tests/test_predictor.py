@@ -119,6 +119,17 @@ def test_phantom_equals_the_telemetry_received_one_round_trip_later(
     assert off[:, 0].max() > 1e-3
 
 
+def test_sparse_telemetry_every_20_ticks(space_robot: RobotModel) -> None:
+    """Telemetry at 50 Hz: the phantom checks itself against each one and still matches."""
+    session = start_session(space_robot, telemetry_every=20)
+    p0 = session.robot_loop.snapshot.targets.p_world_ee.copy()
+    frames = session.run(1.5, moves(p0), frame_every_s=0.02)
+    assert all(tel.tick % 20 == 0 for _, tel in session.received_log)
+    errors = identity_errors(space_robot, session, frames, UP + DOWN)
+    assert len(errors) >= 40 and errors[:, 3].max() == 0.0
+    assert session.predictor.checks >= 40 and session.predictor.restores == 0
+
+
 def test_commands_in_flight_decide_the_prediction(space_robot: RobotModel) -> None:
     """A phantom that ignored the uplink would show the received state rolled forward:
     the targets still in flight must move it (and do, by centimetres)."""

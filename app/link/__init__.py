@@ -5,7 +5,11 @@
 - :mod:`.predictor`: the phantom robot, the loop's own law run ahead on the
   operator's commands from the last telemetry;
 - :mod:`.session`: robot, link and predictor stepped together in simulated time
-  (tests, a later ``simulate --delay``).
+  (tests, a later ``simulate --delay``);
+- :mod:`.options`: the command-line options (``--delay``, ``--delay-up``, ...).
+
+Only the link model is imported here (no planner); import :mod:`.predictor` and
+:mod:`.session` for the rest.
 """
 
 from .model import (
