@@ -7,6 +7,9 @@ time at 1 kHz on the default robot.
 
 from __future__ import annotations
 
+import dataclasses
+import pickle
+
 import numpy as np
 import pytest
 
@@ -22,6 +25,7 @@ from space_teleop.app.link.predictor import (
 from space_teleop.app.link.session import DelayedSession, Frame, ScriptStep
 from space_teleop.app.loop.messages import Command
 from space_teleop.planner import RobotModel
+from space_teleop.planner.types import Targets
 
 UP, DOWN = 0.3, 0.2  # [s]
 TOL_M, TOL_RAD = 1e-6, 1e-6
@@ -224,11 +228,35 @@ def test_preset_motion_in_flight_is_predicted(space_robot: RobotModel) -> None:
 
     frames = session.run(2.0, [ScriptStep(0.25, start_circle)], frame_every_s=0.05)
     assert session.taken_log[0][0] == 550 and session.latest.motion is not None
+    assert session.latest.motion.command_id == 1
+    again = pickle.loads(pickle.dumps(session.latest))  # what a loop process would send
+    assert again.tick == session.latest.tick and again.motion.command_id == 1
     assert session.predictor.restores >= 4  # from telemetry taken during the motion
     errors = identity_errors(space_robot, session, frames, UP + DOWN)
     assert len(errors) >= 25 and errors[:, 0].max() <= TOL_M and errors[:, 2].max() <= TOL_RAD
     moved = PoseReader(space_robot).difference(frames[-1].predicted.q, session.robot_loop.q0)
     assert moved.ee_position_m > 0.005
+
+
+def test_motion_object_in_flight_is_predicted(space_robot: RobotModel) -> None:
+    """An in-process motion (a callable) as well; a later target move stops it."""
+    session = start_session(space_robot, resync_every_s=0.2, verify=False)
+    p0 = session.robot_loop.snapshot.targets.p_world_ee.copy()
+
+    def sweep(t: float, base: Targets) -> Targets:
+        return dataclasses.replace(base, p_world_ee=base.p_world_ee + [0.0, 0.1 * min(t, 0.8), 0])
+
+    script = [
+        ScriptStep(0.1, lambda op: op.set_motion(sweep)),
+        ScriptStep(1.0, lambda op: op.update_targets(p_world_ee=p0 + [0.0, 0.0, 0.05])),
+    ]
+    frames = session.run(1.8, script, frame_every_s=0.05)
+    motions = [tel.motion for _, tel in session.received_log]
+    assert any(m is not None and m.command_id == 1 for m in motions)
+    assert motions[-1] is None  # stopped by the move
+    assert session.predictor.restores >= 4
+    errors = identity_errors(space_robot, session, frames, UP + DOWN)
+    assert len(errors) >= 20 and errors[:, 0].max() <= TOL_M and errors[:, 2].max() <= TOL_RAD
 
 
 def test_ghost_commands_are_not_replayed(space_robot: RobotModel) -> None:

@@ -28,14 +28,20 @@ the phantom keeps its own (:attr:`Predictor.tick`). A message whose arrival time
 bit.
 
 A preset motion in progress is not part of a snapshot (``restore`` stops it), so the
-telemetry carries it (:class:`MotionState`), read from and written to the loop's
-private motion fields (:func:`motion_state`, :func:`restore_telemetry`).
+telemetry says which command started it, when, and from which targets
+(:class:`MotionState`: picklable, no callable on the downlink); the robot's end of the
+link (:class:`RobotEnd`) finds that out, the phantom rebuilds the motion from its own
+copy of the command. Both read or write the loop's private motion fields
+(``_motion``, ``_motion_start``, ``_motion_base``): a public ``ControlLoop`` accessor
+would be the clean way (see the report of issue #15).
 """
 
 from __future__ import annotations
 
+import copy
 import math
 from collections import deque
+from collections.abc import Callable
 from typing import NamedTuple
 
 import numpy as np
@@ -46,6 +52,7 @@ from space_teleop.planner.types import PlannerSettings, Targets
 
 from ..loop.control import ControlLoop
 from ..loop.messages import Command, Motion, Snapshot
+from ..loop.presets import make_preset
 from ..loop.robot import PlannerFactory
 
 TICK_TOLERANCE_S = 1e-9  # [s] an arrival this close after a tick counts as on it
@@ -78,8 +85,8 @@ class SentCommand(NamedTuple):
 class MotionState(NamedTuple):
     """A target motion in progress at the robot (not part of a :class:`Snapshot`)."""
 
-    motion: Motion
-    start_s: float  # [s] robot time the motion started
+    command_id: int  # the ``preset`` or ``motion`` command that started it
+    start_s: float  # [s] the loop's t_sim when it started
     base: Targets  # the targets it started from
 
 
@@ -94,24 +101,67 @@ class Telemetry(NamedTuple):
     motion: MotionState | None
 
 
-def motion_state(loop: ControlLoop) -> MotionState | None:
-    """The loop's motion in progress (reads private fields; see the module doc)."""
-    if loop._motion is None:
-        return None
-    return MotionState(loop._motion, float(loop._motion_start), loop._motion_base.copy())
+def starts_motion(command: Command) -> bool:
+    """``command`` starts a target motion (a preset, or a motion that is not None)."""
+    return command.name == "preset" or (command.name == "motion" and command.args[0] is not None)
 
 
-def telemetry_of(loop: ControlLoop, tick: int, last_command_id: int) -> Telemetry:
-    """The telemetry a robot loop sends after ``tick`` ticks of its clock."""
-    return Telemetry(int(tick), loop.snapshot, int(last_command_id), motion_state(loop))
+def motion_of(command: Command) -> Motion:
+    """A motion equal to the one ``command`` starts, of its own (a preset is rebuilt, a
+    motion object copied: a tabulated program caches per start and must not be shared)."""
+    if command.name == "preset":
+        return make_preset(*command.args)
+    return copy.copy(command.args[0])
 
 
-def restore_telemetry(loop: ControlLoop, telemetry: Telemetry) -> None:
-    """Continue ``loop`` from ``telemetry``: its snapshot, its motion, no ghost."""
+class RobotEnd:
+    """The robot's end of the link: takes commands into its loop, makes telemetry.
+
+    Call :meth:`take` for each command that has arrived (before the tick that applies
+    them), :meth:`after_tick` after each tick, :meth:`telemetry` when sending.
+    """
+
+    def __init__(self, loop: ControlLoop) -> None:
+        self.loop = loop
+        self.last_command_id = 0  # highest command id taken
+        self._starters: list[int] = []  # motion-starting commands taken for the next tick
+        self._motion: object = loop._motion  # the loop's motion object we know of
+        self._motion_id = 0  # the command that started it (0: none, or not ours)
+
+    def take(self, sent: SentCommand) -> None:
+        self.loop.submit(sent.command)
+        self.last_command_id = sent.id
+        if starts_motion(sent.command):
+            self._starters.append(sent.id)
+
+    def after_tick(self) -> None:
+        motion = self.loop._motion
+        if motion is not self._motion:  # a new motion started (the last starter wins), or none
+            self._motion = motion
+            self._motion_id = self._starters[-1] if motion is not None and self._starters else 0
+        self._starters.clear()
+
+    def telemetry(self, tick: int) -> Telemetry:
+        """The telemetry after ``tick`` ticks of the robot's clock."""
+        loop, motion = self.loop, None
+        if loop._motion is not None and self._motion_id:
+            motion = MotionState(
+                self._motion_id, float(loop._motion_start), loop._motion_base.copy()
+            )
+        return Telemetry(int(tick), loop.snapshot, self.last_command_id, motion)
+
+
+def restore_telemetry(
+    loop: ControlLoop, telemetry: Telemetry, motion: Callable[[int], Motion] | None = None
+) -> None:
+    """Continue ``loop`` from ``telemetry``: its snapshot, no ghost, and its motion,
+    ``motion(command_id)`` (required when the telemetry has one)."""
     loop.restore(telemetry.snapshot)
     loop.ghost = None
     if telemetry.motion is not None:
-        loop._motion = telemetry.motion.motion
+        if motion is None:
+            raise ValueError("the telemetry has a motion in progress: pass motion=")
+        loop._motion = motion(telemetry.motion.command_id)
         loop._motion_start = telemetry.motion.start_s
         loop._motion_base = telemetry.motion.base.copy()
 
@@ -230,7 +280,8 @@ class Predictor:
         )
         self.dt = self.phantom.dt  # [s]
         self._pending: deque[SentCommand] = deque()  # sent, not known taken or lost
-        self._base = telemetry_of(self.phantom, 0, 0)  # the last telemetry checked
+        self._base = RobotEnd(self.phantom).telemetry(0)  # the last telemetry checked
+        self._starters: dict[int, Command] = {}  # motion-starting commands sent, by id
         self.tick = 0  # the phantom's clock: ticks run (paused ones included)
         self._latest: Telemetry | None = None  # newest telemetry received
         self._applied = 0  # highest command id the phantom has taken
@@ -246,6 +297,11 @@ class Predictor:
             raise ValueError(
                 f"command ids must increase ({command.id} after {self._pending[-1].id})"
             )
+        if starts_motion(command.command):
+            self._starters[command.id] = command.command
+            if command.command.name == "motion":  # the phantom's own object, not the robot's
+                own = Command("motion", (motion_of(command.command),))
+                command = command._replace(command=own)
         self._pending.append(command)
 
     def received(self, telemetry: Telemetry) -> None:
@@ -330,7 +386,7 @@ class Predictor:
             self._pending.popleft()
 
     def _restart(self, telemetry: Telemetry) -> None:
-        restore_telemetry(self.phantom, telemetry)
+        restore_telemetry(self.phantom, telemetry, lambda i: motion_of(self._starters[i]))
         self._base = telemetry
         self.tick = telemetry.tick
         # Settled commands form a prefix (ids and send times increase): never replayed.

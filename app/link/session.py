@@ -30,7 +30,7 @@ from ..loop.control import ControlLoop
 from ..loop.messages import Command, Snapshot
 from ..loop.robot import PlannerFactory
 from .model import Link, LinkSettings
-from .predictor import Predictor, SentCommand, Telemetry, due_tick, telemetry_of, tick_deadline
+from .predictor import Predictor, RobotEnd, SentCommand, Telemetry, due_tick, tick_deadline
 
 
 class ScriptStep(NamedTuple):
@@ -115,9 +115,9 @@ class DelayedSession:
         self.taken_log: list[tuple[int, SentCommand]] = []  # (robot tick, command)
         self.tick = 0  # the next tick to run
         self._next_id = 1
-        self._robot_last_id = 0  # highest command id the robot has taken
+        self.robot_end = RobotEnd(self.robot_loop)
         self.latest: Telemetry | None = None  # newest telemetry at the operator
-        self.link.downlink.send(0.0, telemetry_of(self.robot_loop, 0, 0))  # the initial state
+        self.link.downlink.send(0.0, self.robot_end.telemetry(0))  # the initial state
 
     @property
     def t_s(self) -> float:
@@ -143,17 +143,16 @@ class DelayedSession:
                 self.received_log.append((self.tick, telemetry))
 
     def _robot_step(self) -> None:
-        loop = self.robot_loop
+        end = self.robot_end
         for sent in self.link.uplink.deliver(tick_deadline(self.tick, self.dt)):
-            loop.submit(sent.command)
-            self._robot_last_id = sent.id
+            end.take(sent)
             if self.record:
                 self.taken_log.append((self.tick, sent))
-        loop.run_steps(1)
+        self.robot_loop.run_steps(1)
+        end.after_tick()
         tick = self.tick + 1  # the snapshot is the state at (tick + 1)·dt
         if tick % self.telemetry_every == 0:
-            telemetry = telemetry_of(loop, tick, self._robot_last_id)
-            self.link.downlink.send(tick * self.dt, telemetry)
+            self.link.downlink.send(tick * self.dt, end.telemetry(tick))
 
     def run(
         self,
