@@ -1,8 +1,10 @@
 """Convex proxies of collision geometry, fitted once at load, for a fast broad phase.
 
-A mesh's exact distance (coal on its BVH) is slow; a proxy that *contains* the mesh
-gives a lower bound on every distance to it, so a pair whose proxy distance is outside
-the clearance buffer needs no exact distance at all. For each mesh we fit:
+A mesh's exact distance (coal on its BVH, or even GJK on its convex hull, which the
+clearance measures: :class:`.constraints.clearance.ClearancePairs`) costs far more than
+a capsule's; a proxy that *contains* the mesh gives a lower bound on every distance to
+it, so a pair whose proxy distance is outside the clearance buffer needs no exact
+distance at all. For each mesh we fit:
 
 - a **capsule** (segment + radius) that bounds every vertex: its axis starts at the
   mesh's principal axis and the axis, the segment and the radius are then refined to

@@ -4,8 +4,8 @@ The broad phase bounds each collision pair's distance from below with simple pro
 (a capsule around a cylinder, a capsule, or a mesh's every vertex (:mod:`planner.proxies`),
 the exact box for boxes, a sphere for spheres and anything else), so only pairs that may
 be inside their buffer get an exact distance: closed form for sphere pairs, GJK
-(:mod:`.gjk`) for other primitives, coal for meshes and for overlaps. No pair that
-could be active is skipped (tested).
+(:mod:`.gjk`) for other primitives and for meshes' convex hulls, coal for touching
+shapes and other geometry. No pair that could be active is skipped (tested).
 """
 
 from __future__ import annotations
