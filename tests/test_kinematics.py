@@ -102,7 +102,7 @@ def test_ee_pose_is_the_frame_placement(robot):
 
 
 def test_rns_rank_bound(space_robot):
-    """For n = 7 and a 3-D attitude task, rank(J_g P) ≤ 4 (method §4)."""
+    """For n = 7 and a 3-D attitude task, rank(J_g P) ≤ 4: P spans n − 3 = 4 directions."""
     rng = np.random.default_rng(3)
     for _ in range(5):
         kin = compute_kinematics(space_robot, random_q(space_robot, rng))

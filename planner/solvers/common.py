@@ -1,4 +1,4 @@
-"""What every solver gets, and the damped inverses they share (method: paper §3, ours §8).
+"""What every solver gets, and the damped inverses they share (README, "The planner").
 
 A :class:`Problem` holds one step's rows; every solver maps it to ``θ̇``. Damping by
 the smallest singular value: ``λ² = (1 − (σ_min/ε)²) λ_max²`` when ``σ_min < ε``,
