@@ -196,3 +196,102 @@ def test_view_only_second_browser_is_a_spectator(sandbox: Sandbox, page) -> None
     finally:
         sandbox.roles.view_only = False
         sandbox.gui._refresh_roles()
+
+
+# ----------------------------------------------------------------------------- visuals
+
+
+def _image(png: bytes) -> np.ndarray:
+    from PIL import Image
+
+    return np.asarray(Image.open(io.BytesIO(png)).convert("RGB")).astype(int)
+
+
+def _dismiss_notifications(page) -> None:
+    close = page.locator(".mantine-Notification-closeButton")
+    for i in range(close.count()):
+        close.nth(i).click()
+
+
+def _project(client, points: np.ndarray, width: int, height: int) -> np.ndarray:
+    """(k, 2) pixel coordinates of world ``points`` in ``client``'s view (viser's camera:
+    OpenCV convention, +z forward, +y down; ``fov`` vertical)."""
+    w, x, y, z = client.camera.wxyz
+    R = np.array(
+        [
+            [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
+            [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
+            [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
+        ]
+    )
+    local = (np.asarray(points) - client.camera.position) @ R  # R^T (p − c), row-wise
+    f = 0.5 * height / np.tan(0.5 * client.camera.fov)
+    return np.column_stack(
+        (0.5 * width + f * local[:, 0] / local[:, 2], 0.5 * height + f * local[:, 1] / local[:, 2])
+    )
+
+
+def _amber_pixels(image: np.ndarray, box: tuple[int, int, int, int]) -> int:
+    """Pixels of the overlay's amber hue (18–36°, saturated, lit or shaded) in ``box``;
+    the bus's gold foil (hue ≈ 43°) does not count."""
+    x0, y0, x1, y1 = box
+    rgb = image[y0:y1, x0:x1].astype(float) / 255.0
+    hi, lo = rgb.max(axis=2), rgb.min(axis=2)
+    r, g = rgb[..., 0], rgb[..., 1]
+    chroma = np.maximum(hi - lo, 1e-9)
+    hue = 60.0 * (g - rgb[..., 2]) / chroma  # valid where red is the largest channel
+    amber = (r == hi) & (hi > 0.35) & (chroma / np.maximum(hi, 1e-9) > 0.55)
+    return int((amber & (hue > 18.0) & (hue < 36.0)).sum())
+
+
+def test_background_is_dark_space(sandbox: Sandbox, page) -> None:
+    open_tab(page, "Control")
+    _dismiss_notifications(page)
+    time.sleep(1.0)
+    image = _image(page.screenshot())
+    h, w, _ = image.shape
+    sky = image[: h // 6, : w // 3]  # top-left corner: sky only, away from robot and panel
+    luminance = sky.mean(axis=2)
+    assert np.median(luminance) < 40, f"sky median luminance {np.median(luminance):.0f}"
+    assert (luminance > 150).mean() < 0.05  # stars are points, not a light background
+    assert (luminance > 120).sum() >= 3, "no star in the top-left sky"
+    assert not sandbox.gui.scene.space.grid.visible  # no floor grid by default
+
+
+def test_link_in_its_buffer_is_tinted_on_screen(sandbox: Sandbox, page, tmp_path: Path) -> None:
+    """joint4's upper bound just above its angle: link4 shows amber in its screen region
+    (and did not before)."""
+    robot, loop = sandbox.robot, sandbox.loop
+    open_tab(page, "Control")
+    _dismiss_notifications(page)
+    loop.reset()
+    for i in range(robot.n):  # the earlier tests narrowed some ranges
+        if robot.joints[i].bounded:
+            loop.set_joint_range(i, float(robot.lower[i]), float(robot.upper[i]))
+    wait_for(lambda: not loop.snapshot.result.active_constraints, 10.0, "no active constraint")
+    time.sleep(1.0)
+    client = next(iter(sandbox.server.get_clients().values()))
+    size = page.viewport_size
+    joints = loop.snapshot.result.p_world_joints
+    ends = _project(client, joints[3:5], size["width"], size["height"])  # joint4 → joint5
+    x0, y0 = np.floor(ends.min(axis=0) - 40).astype(int).clip(0)
+    x1, y1 = np.ceil(ends.max(axis=0) + 40).astype(int)
+    box = (int(x0), int(y0), min(int(x1), size["width"]), min(int(y1), size["height"]))
+    before = page.screenshot()
+    free = _amber_pixels(_image(before), box)
+
+    theta4 = robot.theta(loop.snapshot.q)[3]
+    loop.set_joint_range(3, float(robot.lower[3]), float(theta4 + np.deg2rad(3.0)))
+    wait_for(
+        lambda: "joint4 upper" in loop.snapshot.result.active_constraints, 10.0, "joint4 active"
+    )
+    wait_for(lambda: sandbox.gui.scene.overlay.links["link4"][0].visible, 5.0, "the tint")
+    time.sleep(1.5)  # a few frames of the software renderer
+    after = page.screenshot()
+    tinted = _amber_pixels(_image(after), box)
+    (tmp_path / "free.png").write_bytes(before)
+    (tmp_path / "tinted.png").write_bytes(after)
+    loop.set_joint_range(3, float(robot.lower[3]), float(robot.upper[3]))
+    # (the end effector's orange accent may show in the box: a few pixels before)
+    assert free < tinted / 5, f"{free} amber pixels around link4 while free ({tmp_path})"
+    assert tinted > 400, f"only {tinted} amber pixels around link4, box {box} ({tmp_path})"

@@ -28,12 +28,13 @@ from .planned import PlannedReach, real_search
 from .publisher import Publisher
 from .roles import Roles
 from .scene import Scene, Shown
+from .viewport import ViewportFraming
 
 LEGEND = (
-    "**Constraint markers** (spheres on joints and links): "
-    "<span style='color:rgb(60,180,75)'>●</span> inactive · "
-    "<span style='color:rgb(255,170,0)'>●</span> in buffer · "
-    "<span style='color:rgb(220,40,40)'>●</span> at the limit"
+    "**On the robot**: a link or joint is tinted by its most active constraint — "
+    "<span style='color:rgb(255,140,0)'>■</span> amber: in its buffer zone · "
+    "<span style='color:rgb(230,30,30)'>■</span> red: at the limit · no tint: free. "
+    "The nearest clearance pair in its buffer is a line with its distance."
 )
 GHOST_OFF = "off"
 
@@ -95,6 +96,7 @@ class SandboxGui:
         self._gone: set[int] = set()  # clients that left before their connect callback
         self.inbound: Any = None  # the InboundGate, once installed (its counters are shown)
         self.scene = Scene(server, robot, loop.snapshot)
+        self.framing = ViewportFraming()
         self.planned = PlannedReach(loop, real_search(robot, loop.rate, getattr(loop, "h0", None)))
         self.scene.on_ee_edit = lambda: self.planned.cancel("the target was dragged")
         self.scene.wire_gizmos(self.gate, loop, self.shown, self.last_edit)
@@ -126,11 +128,12 @@ class SandboxGui:
 
     def _build_panel(self) -> None:
         gui, robot, snap, on = self.server.gui, self.robot, self.loop.snapshot, self.gate.on
-        gui.configure_theme(control_width="large")
+        gui.configure_theme(control_width="large", dark_mode=True)
         tabs = gui.add_tab_group()
         self.tab_control = tabs.add_tab("Control")
         with self.tab_control:
             self.status = gui.add_markdown("starting…")
+            gui.add_markdown(LEGEND)
             names = solver_names() or (snap.settings.solver,)
             self.algorithm = gui.add_dropdown(
                 "Algorithm", names, initial_value=snap.settings.solver
@@ -177,6 +180,11 @@ class SandboxGui:
                 )
                 on(self.ghost_solver, self._on_ghost)
                 self.ghost_status = gui.add_markdown("Ghost robot: off")
+            with gui.add_folder("View", expand_by_default=False):
+                self.show_grid = gui.add_checkbox("Floor grid (lab aid)", False)
+                self.show_shadows = gui.add_checkbox("Shadows (lab aid)", False)
+                on(self.show_grid, self._on_view)
+                on(self.show_shadows, self._on_view)
             with gui.add_folder("Gains and weights", expand_by_default=False):
                 self.gain_handles: dict[str, Any] = {}
                 for field, label, step in GAIN_SLIDERS:
@@ -359,6 +367,15 @@ class SandboxGui:
         if not self.gate.command(event, start):
             self.preset.value = PRESET_NAMES[0]
 
+    def _on_view(self, event: viser.GuiEvent) -> None:
+        space = self.scene.space
+        if self.gate.spectator(event):  # the view is everyone's: only a driver changes it
+            self.show_grid.value = space.grid.visible
+            self.show_shadows.value = space.sun.cast_shadow
+            return
+        space.show_grid(self.show_grid.value)
+        space.show_shadows(self.show_shadows.value)
+
     def _on_obstacle_radius(self, event: viser.GuiEvent) -> None:
         radius = self.loop.snapshot.targets.obstacle_radius
         if self.gate.spectator(event):
@@ -426,6 +443,7 @@ class SandboxGui:
                 self._gone.discard(client.client_id)
                 return
             self.roles.add(client.client_id)
+            self.framing.attach(client)
             with self.tab_control:
                 handle = client.gui.add_markdown(self.roles.describe(client.client_id), order=-1.0)
             self._role_handles[client.client_id] = handle
@@ -438,6 +456,7 @@ class SandboxGui:
                 self._gone.add(client.client_id)  # its connect callback has not run yet
         self.gate.forget_client(client.client_id)
         self.scene.forget_client(client.client_id)
+        self.framing.forget(client.client_id)
         self._refresh_roles()
 
     def _refresh_roles(self) -> None:

@@ -121,17 +121,13 @@ class Publisher:
             self._publish_panel(snap, now)
 
     def _publish_constraints(self, snap: Snapshot) -> None:
-        levels: dict[str, float] = {}
+        self.gui.scene.color_constraints(snap, self.gui.shown)
         rows = []
         if snap.result is not None:
             c = snap.result.constraints
             for name, kind, margin, h in zip(c.names, c.kinds, c.margin, c.activation, strict=True):
-                token = name.split(" ")[0].split("–")[0]
-                level = 2.0 if (h >= 1.0 or margin <= 0.0) else (1.0 if h > 0.0 else 0.0)
-                levels[token] = max(levels.get(token, 0.0), level)
                 if h > 0.0:
                     rows.append((h, name, kind, margin))
-        self.gui.scene.color_markers(levels, self.gui.shown)
         self.gui.shown.set(
             "constraints", self.gui.constraint_list, "content", constraint_text(rows)
         )

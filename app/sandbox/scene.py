@@ -22,11 +22,10 @@ from space_teleop.planner.model import RobotModel
 
 from ..loop.messages import Snapshot
 from .gate import ClientGate, finite_vector, rotation_from_wxyz
+from .overlay import Activity, ConstraintOverlay
+from .space import SpaceDressing
 from .viser_internals import urdf_joint_frames
 
-GREEN = (60, 180, 75)  # inactive
-AMBER = (255, 170, 0)  # in its buffer zone
-RED = (220, 40, 40)  # at (or past) the limit
 CAMERA = {"position": (1.2, -5.6, 3.0), "look_at": (1.9, 0.0, 0.3), "up": (0.0, 0.0, 1.0)}
 
 
@@ -88,7 +87,7 @@ class Scene:
         server.initial_camera.look_at = CAMERA["look_at"]
         server.initial_camera.up = CAMERA["up"]
         s.set_up_direction("+z")
-        s.add_grid("/grid", width=8.0, height=8.0, position=(1.0, 0.0, -1.0))
+        self.space = SpaceDressing(server, robot, "/base")
         s.add_frame("/world_axes", axes_length=0.3, axes_radius=0.01)
         self.base_frame = s.add_frame("/base", axes_length=0.5, axes_radius=0.012)
         self.urdf_vis = ViserUrdf(server, load_urdf(robot), root_node_name="/base")
@@ -134,23 +133,10 @@ class Scene:
         self.trail = s.add_line_segments(
             "/trail", points=np.zeros((1, 2, 3)), colors=(255, 200, 0), thickness=0.008
         )
-        # Constraint markers: one sphere per joint and per arm link, children of the
-        # URDF's link frames so they move with the arm at no publishing cost.
+        # Constraint tints on the arm's links and joints (children of the URDF's frames).
         self.poser = UrdfPoser(self.urdf_vis, robot)
         self.ghost_poser = UrdfPoser(self.ghost_vis, robot)
-        self.joint_markers: dict[str, Any] = {}  # joint name -> sphere
-        self.link_markers: dict[str, Any] = {}  # link name -> sphere
-        for name, (frame_name, child_offset, link) in self.poser.frames.items():
-            self.joint_markers[name] = s.add_icosphere(
-                f"{frame_name}/marker_joint", radius=0.055, color=GREEN, opacity=0.8
-            )
-            self.link_markers[link] = s.add_icosphere(
-                f"{frame_name}/marker_link",
-                radius=0.04,
-                color=GREEN,
-                opacity=0.8,
-                position=0.5 * child_offset,
-            )
+        self.overlay = ConstraintOverlay(server, robot, self.poser.frames, self.poser.axes)
         self.gizmos = {
             "ee": self.ee_gizmo,
             "base": self.base_gizmo,
@@ -253,11 +239,9 @@ class Scene:
             shown.set("gizmo:obstacle", self.obstacle_gizmo, "position", t.obstacle_center, 1e-5)
         shown.set("obstacle_r", self.obstacle_sphere, "radius", float(t.obstacle_radius), 1e-4)
 
-    def color_markers(self, levels: dict[str, float], shown: Shown) -> None:
-        """Marker colours from activation levels (0 inactive, 1 in buffer, 2 at the limit)."""
-        colors = {0.0: GREEN, 1.0: AMBER, 2.0: RED}
-        for name, handle in (*self.joint_markers.items(), *self.link_markers.items()):
-            shown.set(f"marker:{name}", handle, "color", colors[levels.get(name, 0.0)])
+    def color_constraints(self, snap: Snapshot, shown: Shown) -> dict[str, Activity]:
+        """Tint the links and joints by their most active constraint (see :mod:`.overlay`)."""
+        return self.overlay.update(snap, shown)
 
     def draw_trail(self, points: np.ndarray) -> None:
         """The end effector's recent positions (k, 3) as line segments."""
@@ -291,6 +275,7 @@ class UrdfPoser:
         self.vis = vis
         self.robot = robot
         self.frames: dict[str, tuple[str, np.ndarray, str]] = {}  # joint -> (node, offset, link)
+        self.axes: dict[str, np.ndarray] = {}  # joint -> its axis in its child link's frame
         self._items: list[tuple[Any, int, str, np.ndarray, np.ndarray, np.ndarray, np.ndarray]] = []
         joints, frames, self._urdf_names = urdf_joint_frames(vis)
         by_name = {j.name: (j, f) for j, f in zip(joints, frames, strict=False)}
@@ -312,6 +297,7 @@ class UrdfPoser:
                 else np.zeros(3)
             )
             self.frames[name] = (frame.name, offset, joint.child)
+            self.axes[name] = axis
         # Once through update_cfg: the fixed joints' frames (an arm's mount on its bus, a
         # hand on its flange) are placed there only; the fast path moves the actuated ones.
         if self._urdf_names:
