@@ -295,3 +295,33 @@ def test_link_in_its_buffer_is_tinted_on_screen(sandbox: Sandbox, page, tmp_path
     # (the end effector's orange accent may show in the box: a few pixels before)
     assert free < tinted / 5, f"{free} amber pixels around link4 while free ({tmp_path})"
     assert tinted > 400, f"only {tinted} amber pixels around link4, box {box} ({tmp_path})"
+
+
+def test_why_line_names_the_constraint_holding_the_arm(sandbox: Sandbox, page) -> None:
+    """Every joint's range narrowed to ±0.5° around its angle, the target 0.25 m away: the
+    Control tab says which constraint holds the arm."""
+    robot, loop = sandbox.robot, sandbox.loop
+    open_tab(page, "Control")
+    loop.reset()
+    time.sleep(0.5)
+    theta = robot.theta(loop.snapshot.q)
+    try:
+        for i in range(robot.n):
+            if robot.joints[i].bounded:
+                lo = max(float(robot.lower[i]), theta[i] - np.deg2rad(0.5))
+                hi = min(float(robot.upper[i]), theta[i] + np.deg2rad(0.5))
+                loop.set_joint_range(i, lo, hi)
+        target = loop.snapshot.targets.p_world_ee + np.array([0.0, 0.0, -0.25])
+        loop.update_targets(p_world_ee=target)
+        line = page.locator("p", has_text="Why not at the target:").first
+        line.wait_for(timeout=15_000)
+        wait_for(lambda: "limited by" in line.inner_text(), 15.0, "a 'limited by' reason")
+        text = line.inner_text()
+        assert "narrowed" in text, text
+        assert sandbox.gui.publisher.why is not None
+        assert sandbox.gui.publisher.why.kind == "limited"
+    finally:
+        loop.reset()
+        for i in range(robot.n):
+            if robot.joints[i].bounded:
+                loop.set_joint_range(i, float(robot.lower[i]), float(robot.upper[i]))

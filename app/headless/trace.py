@@ -21,6 +21,8 @@ from space_teleop.planner.lie import quat_wxyz_from_matrix
 from space_teleop.planner.model import RobotModel
 from space_teleop.planner.types import StepResult, Targets
 
+from ..why import WINDOW_S, ActiveConstraint, closing_rate, explain
+
 VIOLATION_TOL = 1e-9  # [rad] outside the current bounds by more: a violation (ours)
 
 
@@ -242,7 +244,38 @@ class TraceRecorder:
             "max_momentum_residual": float(self.momentum[:k].max()),  # ‖h − h0‖ [N s]
             "hard_stage_engaged_steps": int(np.count_nonzero(self.hard_stage[:k])),
             "out_of_reach_steps": int(np.count_nonzero(self.out_of_reach[:k])),
+            "why": self.why(),  # why the ee ends away from its target (None: it does not)
         }
+
+    def why(self) -> dict[str, str] | None:
+        """The reason the final ee error persists (:func:`..why.explain` on the last row
+        and the last second of rows), as ``{"kind", "text"}``; None when it is small."""
+        k, robot = self.count, self.robot
+        if k == 0:
+            return None
+        self._derive()
+        last = k - 1
+        active = [
+            ActiveConstraint(name, float(h), bool(h >= 1.0))
+            for name, h in zip(self.constraint_names, self.act[last], strict=True)
+            if h > 0.0
+        ]
+        narrowed = {
+            joint.name
+            for i, joint in enumerate(robot.joints)
+            if self.lower[last, i] > robot.lower[i] + 1e-6
+            or self.upper[last, i] < robot.upper[i] - 1e-6
+        }
+        start = int(np.searchsorted(self.t[:k], self.t[last] - 2.0 * WINDOW_S))
+        reason = explain(
+            float(self.ee_mm[last]),
+            out_of_reach=bool(self.out_of_reach[last]),
+            active=active,
+            narrowed=narrowed,
+            rate_mm_s=closing_rate(self.t[start:k], self.ee_mm[start:k]),
+            hard_stage=bool(self.hard_stage[last]),
+        )
+        return None if reason is None else {"kind": reason.kind, "text": reason.text}
 
     def _kind_indices(self) -> dict[str, list[int]]:
         kinds: dict[str, list[int]] = {"joint_position": [], "joint_velocity": [], "clearance": []}

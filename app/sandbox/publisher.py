@@ -24,6 +24,7 @@ import numpy as np
 from ..loop.messages import Snapshot
 from ..loop.statistics import LoopStats
 from ..ratelog import ThrottledLog, snippet
+from ..why import ActiveConstraint, Why, closing_rate, explain
 from .gate import rpy_deg
 
 if TYPE_CHECKING:
@@ -56,6 +57,7 @@ class Publisher:
         self._thread: threading.Thread | None = None
         self._stop = threading.Event()
         self.errors = 0  # frames that failed (logged once, then counted)
+        self.why: Why | None = None  # why the ee is not at its target (last panel refresh)
 
     # ------------------------------------------------------------------ thread
 
@@ -169,7 +171,8 @@ class Publisher:
         stats = self.loop.stats()
         notice_fresh = now - gui.gate.notice_shown_at < NOTICE_SECONDS
         running = getattr(self.loop, "running", True)
-        status = status_text(snap, stats, running, notice_fresh, gui.gate.last_message)
+        self.why = why_of(snap, gui.robot, self._history)
+        status = status_text(snap, stats, running, notice_fresh, gui.gate.last_message, self.why)
         planner_status = getattr(self.loop, "planner_status", None)
         if planner_status is not None:
             status += "\n\n" + planner_status()
@@ -219,8 +222,46 @@ def ee_mm(result: Any) -> float:
     return float(1e3 * np.linalg.norm(result.ee_position_error)) if result else 0.0
 
 
+def why_of(snap: Snapshot, robot: Any, history: Any) -> Why | None:
+    """Why the end effector is not at its target (see :mod:`..why`), from the snapshot
+    and the plotted history (``(t, att, att_ghost, ee_mm, ...)`` rows)."""
+    result = snap.result
+    if result is None:
+        return None
+    c = result.constraints
+    active = [
+        ActiveConstraint(name, float(h), bool(h >= 1.0 or margin <= 0.0))
+        for name, margin, h in zip(c.names, c.margin, c.activation, strict=True)
+        if h > 0.0
+    ]
+    narrowed = {
+        joint.name
+        for i, joint in enumerate(robot.joints)
+        if snap.lower[i] > robot.lower[i] + 1e-6 or snap.upper[i] < robot.upper[i] - 1e-6
+    }
+    rows = list(history)
+    rate = closing_rate([r[0] for r in rows], [r[3] for r in rows]) if rows else None
+    teaching = snap.teaching
+    return explain(
+        ee_mm(result),
+        out_of_reach=bool(result.ee_out_of_reach),
+        active=active,
+        narrowed=narrowed,
+        as_distance=None if teaching is None else float(teaching.as_distance),
+        rate_mm_s=rate,
+        ee_max_speed=float(snap.settings.ee_max_speed),
+        hard_stage=bool(result.hard_stage_engaged),
+        paused=bool(snap.paused),
+    )
+
+
 def status_text(
-    snap: Snapshot, stats: LoopStats, running: bool, notice_fresh: bool, message: str
+    snap: Snapshot,
+    stats: LoopStats,
+    running: bool,
+    notice_fresh: bool,
+    message: str,
+    why: Why | None = None,
 ) -> str:
     result, s = snap.result, snap.settings
     lines = [
@@ -231,8 +272,9 @@ def status_text(
         lines.append(
             f"attitude error {attitude_deg(result):.3f}° · ee error {ee_mm(result):.1f} mm"
         )
-        if result.ee_out_of_reach:
-            lines.append("⚠ **target out of reach**: the arm stretches toward it as far as it can")
+        if why is not None:
+            mark = "" if why.kind in ("closing", "speed_limited") else "⚠ "
+            lines.append(f"{mark}**Why not at the target:** {why.text}")
         if result.hard_stage_engaged:
             lines.append("hard stage engaged (command clipped to the bounds)")
     if not running:
