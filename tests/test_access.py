@@ -51,6 +51,7 @@ def test_no_gui_element_can_carry_a_file_or_a_path(sandbox):
         "GuiMultiSliderHandle",
         "GuiCheckboxHandle",
         "GuiDropdownHandle",
+        "GuiVector2Handle",
         "GuiVector3Handle",
         "GuiButtonGroupHandle",
     }

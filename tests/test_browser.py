@@ -325,3 +325,48 @@ def test_why_line_names_the_constraint_holding_the_arm(sandbox: Sandbox, page) -
         for i in range(robot.n):
             if robot.joints[i].bounded:
                 loop.set_joint_range(i, float(robot.lower[i]), float(robot.upper[i]))
+
+
+def _vector_inputs(page, label: str):
+    first = input_by_label(page, label)
+    return first.locator("xpath=ancestor::div[contains(@class,'mantine-Flex-root')][1]").locator(
+        "input"
+    )
+
+
+def test_limits_typed_exactly_restored_and_reset(sandbox: Sandbox, page) -> None:
+    """Typing 115° gives 115° (the slider's drag gave 102°); the slider's label shows the
+    angle; "Restore URDF range" and Reset bring the URDF range back."""
+    robot, loop = sandbox.robot, sandbox.loop
+    open_tab(page, "Limits")
+    upper = _vector_inputs(page, "joint1 lower, upper").nth(1)
+    upper.fill("115")
+    upper.press("Enter")
+    upper.press("Tab")
+    wait_for(lambda: abs(np.rad2deg(loop.snapshot.upper[0]) - 115.0) < 1e-6, 5.0, "upper = 115°")
+    theta1 = np.rad2deg(robot.theta(loop.snapshot.q)[0])
+    page.locator("label", has_text="joint1 [°] · now").first.wait_for(timeout=5_000)
+    shown = page.locator("label", has_text="joint1 [°] · now").first.inner_text()
+    assert abs(float(shown.split("now")[1]) - theta1) < 1.0, shown
+    page.get_by_role("button", name="Restore URDF range").first.click()
+    wait_for(lambda: loop.snapshot.upper[0] == robot.upper[0], 5.0, "joint1's URDF range")
+
+    loop.set_joint_range(3, float(robot.lower[3]), float(robot.upper[3]) - 0.5)
+    wait_for(lambda: loop.snapshot.upper[3] < robot.upper[3] - 0.4, 5.0, "joint4 narrowed")
+    open_tab(page, "Control")
+    page.get_by_role("button", name="Reset").click()
+    wait_for(lambda: loop.snapshot.upper[3] == robot.upper[3], 5.0, "Reset restores joint4")
+
+
+def test_malformed_limit_is_refused_with_a_message(sandbox: Sandbox, page) -> None:
+    """An upper bound beyond the URDF's is refused by name; the field shows the bound."""
+    robot, loop = sandbox.robot, sandbox.loop
+    open_tab(page, "Limits")
+    upper = _vector_inputs(page, "joint2 lower, upper").nth(1)
+    upper.fill("500")
+    upper.press("Enter")
+    upper.press("Tab")
+    page.get_by_text("outside the URDF limits").first.wait_for(timeout=10_000)
+    assert loop.snapshot.upper[1] == robot.upper[1]
+    hi = np.rad2deg(robot.upper[1])
+    wait_for(lambda: abs(float(upper.input_value()) - hi) < 0.01, 5.0, "the field reverted")

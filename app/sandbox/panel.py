@@ -24,6 +24,7 @@ from ..errors import AppError
 from ..loop.presets import PRESET_NAMES, check_preset
 from ..loop.validation import solver_names
 from .gate import ClientGate, finite_vector, matrix_from_rpy_deg, rpy_deg
+from .limits_tab import LimitsTab
 from .planned import PlannedReach, real_search
 from .publisher import Publisher
 from .roles import Roles
@@ -67,10 +68,6 @@ def slider_range(field: str, step: float) -> tuple[float, float]:
     starts one step up)."""
     info = setting_fields()[field]
     return (info.lo if info.lo_inclusive else info.lo + step), info.hi
-
-
-def is_degrees(kind: str) -> bool:
-    return kind != "prismatic"
 
 
 class SandboxGui:
@@ -199,24 +196,8 @@ class SandboxGui:
                     self.gain_handles[field] = handle
 
         with tabs.add_tab("Limits"):
-            gui.add_markdown(
-                "Narrow or widen each joint's range (bounded by the URDF limits); the "
-                "planner uses the new bounds at the next step."
-            )
-            self.limit_sliders: dict[int, viser.GuiMultiSliderHandle] = {}
-            for i, joint in enumerate(robot.joints):
-                if not joint.bounded:
-                    gui.add_markdown(f"{joint.name}: continuous (no range)")
-                    continue
-                scale = np.rad2deg(1.0) if is_degrees(joint.kind) else 1.0
-                unit = "°" if is_degrees(joint.kind) else "m"
-                lo, hi = float(joint.lower * scale), float(joint.upper * scale)
-                step = 0.5 if is_degrees(joint.kind) else 0.005
-                slider = gui.add_multi_slider(
-                    f"{joint.name} [{unit}]", lo, hi, step, (lo, hi), min_range=step
-                )
-                on(slider, self._limit_callback(i, slider, scale))
-                self.limit_sliders[i] = slider
+            self.limits = LimitsTab(gui, self.gate, self.loop, robot)
+            self.limit_sliders = self.limits.sliders
             self.joint_table = gui.add_markdown("")
 
         with tabs.add_tab("Constraints"):
@@ -299,6 +280,7 @@ class SandboxGui:
             self.gate.notify(event, "Rejected", f"unknown action {action!r}")
             return
         if self.gate.command(event, actions[action]) and action == "Reset":
+            self.gate.command(event, self.limits.restore_urdf_ranges)  # as documented
             self.publisher.clear_history()
             self.last_edit.clear()
             self.scene.interrupt_drags()
@@ -407,28 +389,6 @@ class SandboxGui:
             if not self.gate.command(event, self.loop.update_settings, **{field: handle.value}):
                 # Keep the last valid value (the loop kept it too).
                 handle.value = type(handle.value)(getattr(self.loop.snapshot.settings, field))
-
-        return callback
-
-    def _limit_callback(
-        self, i: int, slider: viser.GuiMultiSliderHandle, scale: float
-    ) -> Callable[[viser.GuiEvent], None]:
-        def callback(event: viser.GuiEvent) -> None:
-            snap = self.loop.snapshot
-            if self.gate.spectator(event):
-                slider.value = (snap.lower[i] * scale, snap.upper[i] * scale)
-                return
-            lo, hi = (float(v) / scale for v in slider.value)
-            # The slider rounds to its step: clamp into the URDF range before sending
-            # (only a rounding's worth: a client sending far-out values is rejected).
-            step = 1.0 / scale
-            if self.robot.lower[i] - step <= lo < self.robot.lower[i]:
-                lo = float(self.robot.lower[i])
-            if self.robot.upper[i] < hi <= self.robot.upper[i] + step:
-                hi = float(self.robot.upper[i])
-            if not self.gate.command(event, self.loop.set_joint_range, i, lo, hi):
-                slider.value = (snap.lower[i] * scale, snap.upper[i] * scale)
-                self.shown.forget(f"limit:{i}")
 
         return callback
 

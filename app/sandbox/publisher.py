@@ -194,11 +194,7 @@ class Publisher:
         ):
             if key not in recent:
                 shown.set(key, handle, "value", value, 1e-3)
-        for key, handle in gui.limit_sliders.items():
-            scale = np.rad2deg(1.0) if gui.robot.joints[key].kind != "prismatic" else 1.0
-            value = (float(snap.lower[key] * scale), float(snap.upper[key] * scale))
-            if abs(handle.value[0] - value[0]) > 0.3 or abs(handle.value[1] - value[1]) > 0.3:
-                shown.set(f"limit:{key}", handle, "value", value, 1e-3)
+        gui.limits.refresh(snap, shown, recent)
         shown.set("algorithm", gui.algorithm, "value", snap.settings.solver)
         shown.set("joint_table", gui.joint_table, "content", joint_text(gui.robot, snap))
         shown.set("ghost", gui.ghost_status, "content", ghost_text(snap))
