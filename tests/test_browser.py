@@ -370,3 +370,18 @@ def test_malformed_limit_is_refused_with_a_message(sandbox: Sandbox, page) -> No
     assert loop.snapshot.upper[1] == robot.upper[1]
     hi = np.rad2deg(robot.upper[1])
     wait_for(lambda: abs(float(upper.input_value()) - hi) < 0.01, 5.0, "the field reverted")
+
+
+def test_far_target_is_refused_with_a_message(sandbox: Sandbox, page) -> None:
+    """A 1000 m target typed in the panel is refused by name (the README's limit)."""
+    loop = sandbox.loop
+    open_tab(page, "Control")
+    before = loop.snapshot.targets.p_world_ee.copy()
+    x_input = _vector_inputs(page, "Position [m]").nth(0)
+    x_input.fill("1000")
+    x_input.press("Enter")
+    x_input.press("Tab")
+    page.get_by_text("targets farther than 10 m are refused").first.wait_for(timeout=10_000)
+    time.sleep(0.3)
+    assert np.array_equal(loop.snapshot.targets.p_world_ee, before)
+    wait_for(lambda: abs(float(x_input.input_value()) - before[0]) < 1e-3, 5.0, "reverted")

@@ -179,6 +179,22 @@ def finite_vector(value: Any, what: str, size: int = 3) -> np.ndarray:
     return arr
 
 
+TARGET_DISTANCE_LIMIT = 10.0  # [m] from the satellite's centre; the arm reaches about 3 m
+
+
+def near_target(p_world: np.ndarray, base_world: np.ndarray, what: str) -> np.ndarray:
+    """``p_world`` if it is within :data:`TARGET_DISTANCE_LIMIT` of the base (raises
+    :class:`InvalidTarget` naming the distance otherwise): a target kilometres away
+    is a typing slip, not a command."""
+    distance = float(np.linalg.norm(np.asarray(p_world) - np.asarray(base_world)))
+    if distance > TARGET_DISTANCE_LIMIT:
+        raise InvalidTarget(
+            f"{what} is {distance:.1f} m from the satellite: targets farther than "
+            f"{TARGET_DISTANCE_LIMIT:g} m are refused (the arm reaches about 3 m)"
+        )
+    return p_world
+
+
 def rotation_from_wxyz(wxyz: Any) -> np.ndarray:
     """The rotation matrix of viser's (w, x, y, z) quaternion, normalised.
 

@@ -23,7 +23,7 @@ from space_teleop.planner.types import setting_fields
 from ..errors import AppError
 from ..loop.presets import PRESET_NAMES, check_preset
 from ..loop.validation import solver_names
-from .gate import ClientGate, finite_vector, matrix_from_rpy_deg, rpy_deg
+from .gate import ClientGate, finite_vector, matrix_from_rpy_deg, near_target, rpy_deg
 from .limits_tab import LimitsTab
 from .planned import PlannedReach, real_search
 from .publisher import Publisher
@@ -302,6 +302,7 @@ class SandboxGui:
                 target[changed] = typed[changed]
             else:
                 target = typed
+            near_target(target, self.loop.snapshot.q[0:3], "the end-effector target")
             self.loop.update_targets(p_world_ee=target)
 
         if self.gate.command(event, send):

@@ -261,7 +261,7 @@ def status_text(
 ) -> str:
     result, s = snap.result, snap.settings
     lines = [
-        f"**t = {snap.t:.2f} s** · solver **{s.solver}** · "
+        f"**t = {snap.t:.3f} s** · solver **{s.solver}** · "
         + ("⏸ paused" if snap.paused else "▶ running")
     ]
     if result is not None:

@@ -21,7 +21,7 @@ from space_teleop.planner.lie import quat_wxyz_from_matrix
 from space_teleop.planner.model import RobotModel
 
 from ..loop.messages import Snapshot
-from .gate import ClientGate, finite_vector, rotation_from_wxyz
+from .gate import ClientGate, finite_vector, near_target, rotation_from_wxyz
 from .overlay import Activity, ConstraintOverlay
 from .space import SpaceDressing
 from .viser_internals import urdf_joint_frames
@@ -177,6 +177,8 @@ class Scene:
 
             def send() -> None:
                 position = finite_vector(gizmo.position, f"{key} gizmo position")
+                if key != "base":
+                    near_target(position, loop.snapshot.q[0:3], f"the {key} position")
                 R = rotation_from_wxyz(gizmo.wxyz)
                 if key == "ee":
                     if self.on_ee_edit is not None:
