@@ -26,6 +26,7 @@ from ..loop.validation import solver_names
 from .gate import ClientGate, finite_vector, matrix_from_rpy_deg, near_target, rpy_deg
 from .limits_tab import LimitsTab
 from .planned import PlannedReach, real_search
+from .plots import build_plots
 from .publisher import Publisher
 from .roles import Roles
 from .scene import Scene, Shown
@@ -206,38 +207,13 @@ class SandboxGui:
             self.constraint_list = gui.add_markdown("no active constraint")
 
         with tabs.add_tab("Plots"):
-            self.plots = self._build_plots()
+            self.plots = build_plots(gui)
 
         with tabs.add_tab("Teaching"):
             self.teaching = gui.add_markdown("waiting for the first step…")
 
         with tabs.add_tab("Loop"):
             self.loop_stats = gui.add_markdown("")
-
-    def _build_plots(self) -> dict[str, viser.GuiUplotHandle]:
-        gui = self.server.gui
-        x = np.zeros(2)
-        specs = {
-            "attitude": ("Base attitude error [deg]", ("main", "ghost")),
-            "ee": ("End-effector error [mm]", ("main", "ghost")),
-            "activation": ("Max activation", ("joint position", "joint speed", "clearance")),
-            "speed": ("‖θ̇‖ [rad/s]", ("main", "ghost")),
-            "momentum": ("Momentum residual ‖h − h0‖", ("main",)),
-        }
-        colors = ("#d62728", "#1f77b4", "#2ca02c")
-        plots = {}
-        for key, (title, labels) in specs.items():
-            series = [{"label": "t [s]"}] + [
-                {"label": label, "stroke": colors[i], "width": 2} for i, label in enumerate(labels)
-            ]
-            plots[key] = gui.add_uplot(
-                data=(x, *[np.zeros(2) for _ in labels]),
-                series=tuple(series),
-                title=title,
-                scales={"x": {"time": False}},
-                aspect=2.0,
-            )
-        return plots
 
     # ------------------------------------------------------------------ callbacks
 

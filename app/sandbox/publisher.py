@@ -26,6 +26,7 @@ from ..loop.statistics import LoopStats
 from ..ratelog import ThrottledLog, snippet
 from ..why import ActiveConstraint, Why, closing_rate, explain
 from .gate import rpy_deg
+from .plots import publish_plots
 
 if TYPE_CHECKING:
     from .panel import SandboxGui
@@ -146,10 +147,10 @@ class Publisher:
             self._history.append(
                 (
                     snap.t,
-                    attitude_deg(result),
-                    attitude_deg(gr),
-                    ee_mm(result),
-                    ee_mm(gr),
+                    attitude_rad(result),
+                    attitude_rad(gr),
+                    1e-3 * ee_mm(result),
+                    1e-3 * ee_mm(gr),
                     *act.values(),
                     float(np.linalg.norm(snap.dtheta)),
                     float(np.linalg.norm(ghost.dtheta)) if ghost is not None else 0.0,
@@ -159,12 +160,7 @@ class Publisher:
         if len(self._history) >= 2:
             # Row copies: viser sends the arrays' buffers, so they must be contiguous.
             h = np.ascontiguousarray(np.array(self._history, dtype=np.float64).T)
-            t, plots = h[0], self.gui.plots
-            plots["attitude"].data = (t, h[1], h[2])
-            plots["ee"].data = (t, h[3], h[4])
-            plots["activation"].data = (t, h[5], h[6], h[7])
-            plots["speed"].data = (t, h[8], h[9])
-            plots["momentum"].data = (t, h[10])
+            publish_plots(self.gui.plots, h, ghost is not None, self.gui.shown)
 
     def _publish_panel(self, snap: Snapshot, now: float) -> None:
         gui, shown = self.gui, self.gui.shown
@@ -210,6 +206,10 @@ class Publisher:
 # ----------------------------------------------------------------------------- formatting
 
 
+def attitude_rad(result: Any) -> float:
+    return float(np.linalg.norm(result.attitude_error)) if result else 0.0
+
+
 def attitude_deg(result: Any) -> float:
     return float(np.rad2deg(np.linalg.norm(result.attitude_error))) if result else 0.0
 
@@ -220,7 +220,7 @@ def ee_mm(result: Any) -> float:
 
 def why_of(snap: Snapshot, robot: Any, history: Any) -> Why | None:
     """Why the end effector is not at its target (see :mod:`..why`), from the snapshot
-    and the plotted history (``(t, att, att_ghost, ee_mm, ...)`` rows)."""
+    and the plotted history (``(t, att, att_ghost, ee [m], ...)`` rows)."""
     result = snap.result
     if result is None:
         return None
@@ -236,7 +236,7 @@ def why_of(snap: Snapshot, robot: Any, history: Any) -> Why | None:
         if snap.lower[i] > robot.lower[i] + 1e-6 or snap.upper[i] < robot.upper[i] - 1e-6
     }
     rows = list(history)
-    rate = closing_rate([r[0] for r in rows], [r[3] for r in rows]) if rows else None
+    rate = closing_rate([r[0] for r in rows], [1e3 * r[3] for r in rows]) if rows else None
     teaching = snap.teaching
     return explain(
         ee_mm(result),
