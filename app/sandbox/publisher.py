@@ -17,7 +17,7 @@ import collections
 import logging
 import threading
 import time
-from typing import TYPE_CHECKING, Any
+from typing import Any, Protocol
 
 import numpy as np
 
@@ -28,9 +28,6 @@ from ..why import ActiveConstraint, Why, closing_rate, explain
 from .gate import rpy_deg
 from .plots import publish_plots
 
-if TYPE_CHECKING:
-    from .panel import SandboxGui
-
 log = logging.getLogger(__name__)
 _failures = ThrottledLog(log, interval=5.0)
 
@@ -40,10 +37,42 @@ TRAIL_POINTS = 300
 UNITS = {"joint_position": "rad", "joint_velocity": "rad/s", "clearance": "m"}
 
 
-class Publisher:
-    """Refreshes a :class:`~.panel.SandboxGui` (scene and panel) from its loop."""
+class PanelView(Protocol):
+    """What the publisher reads and writes of the panel (:class:`~.panel.SandboxGui`
+    satisfies it); a protocol, so this module does not import the panel's."""
 
-    def __init__(self, gui: SandboxGui, publish_rate: float = 30.0) -> None:
+    server: Any  # viser.ViserServer
+    loop: Any  # the control loop (snapshot, stats)
+    robot: Any  # RobotModel
+    roles: Any  # Roles
+    gate: Any  # ClientGate
+    scene: Any  # Scene
+    shown: Any  # Shown
+    planned: Any  # PlannedReach
+    limits: Any  # LimitsTab
+    inbound: Any  # InboundGate or None
+    last_edit: dict[str, float]
+    plots: dict[str, Any]
+    # markdown handles
+    status: Any
+    plan_status: Any
+    plan_phase: Any
+    constraint_list: Any
+    joint_table: Any
+    ghost_status: Any
+    teaching: Any
+    loop_stats: Any
+    # input handles the publisher keeps in step with the loop
+    algorithm: Any
+    ee_position: Any
+    ee_rpy: Any
+    base_rpy: Any
+
+
+class Publisher:
+    """Refreshes a panel (:class:`PanelView`: scene and panel) from its loop."""
+
+    def __init__(self, gui: PanelView, publish_rate: float = 30.0) -> None:
         self.gui = gui
         self.loop = gui.loop
         self.publish_rate = float(publish_rate)
