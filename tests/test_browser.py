@@ -385,3 +385,29 @@ def test_far_target_is_refused_with_a_message(sandbox: Sandbox, page) -> None:
     time.sleep(0.3)
     assert np.array_equal(loop.snapshot.targets.p_world_ee, before)
     wait_for(lambda: abs(float(x_input.input_value()) - before[0]) < 1e-3, 5.0, "reverted")
+
+
+def test_teaching_tab_renders_the_running_law_as_maths(sandbox: Sandbox, page) -> None:
+    """The law is an image (mathtext), swapped when the solver changes; symbols defined."""
+    teaching = sandbox.gui.teaching
+    open_tab(page, "Teaching")
+    page.get_by_text("Running law: hybrid").first.wait_for(timeout=10_000)
+    page.get_by_text("reaction null space").first.wait_for(timeout=5_000)
+    widths = (
+        "Array.from(document.images).map(i => [i.naturalWidth, i.getBoundingClientRect().width])"
+    )
+    wait_for(
+        lambda: sum(n > 250 and w > 200 for n, w in page.evaluate(widths)) >= 2,
+        10.0,
+        "the law and DOF images, shown at least 200 px wide",
+    )
+    hybrid = teaching.law.image.copy()
+    sandbox.loop.set_solver("rns-strict")
+    try:
+        page.get_by_text("Running law: rns-strict").first.wait_for(timeout=10_000)
+        assert teaching.law.image.shape != hybrid.shape or not np.array_equal(
+            teaching.law.image, hybrid
+        )
+        assert page.locator("strong", has_text="rns-strict").count() >= 1  # highlighted
+    finally:
+        sandbox.loop.set_solver("hybrid")

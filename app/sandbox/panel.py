@@ -30,6 +30,7 @@ from .plots import build_plots
 from .publisher import Publisher
 from .roles import Roles
 from .scene import Scene, Shown
+from .teaching import TeachingTab
 from .viewport import ViewportFraming
 
 LEGEND = (
@@ -210,7 +211,7 @@ class SandboxGui:
             self.plots = build_plots(gui)
 
         with tabs.add_tab("Teaching"):
-            self.teaching = gui.add_markdown("waiting for the first step…")
+            self.teaching = TeachingTab(gui, snap.settings.solver, robot.n)
 
         with tabs.add_tab("Loop"):
             self.loop_stats = gui.add_markdown("")

@@ -60,7 +60,7 @@ class PanelView(Protocol):
     constraint_list: Any
     joint_table: Any
     ghost_status: Any
-    teaching: Any
+    teaching: Any  # TeachingTab
     loop_stats: Any
     # input handles the publisher keeps in step with the loop
     algorithm: Any
@@ -223,8 +223,7 @@ class Publisher:
         shown.set("algorithm", gui.algorithm, "value", snap.settings.solver)
         shown.set("joint_table", gui.joint_table, "content", joint_text(gui.robot, snap))
         shown.set("ghost", gui.ghost_status, "content", ghost_text(snap))
-        teaching = teaching_text(snap) + "\n\n" + posture_text(gui.planned.posture_active)
-        shown.set("teaching", gui.teaching, "content", teaching)
+        gui.teaching.refresh(snap, shown, posture_text(gui.planned.posture_active))
         clients = len(gui.roles.clients)
         text = loop_text(stats, self.publish_rate, clients)
         if gui.inbound is not None:
@@ -387,29 +386,3 @@ def posture_text(active: bool) -> str:
 def plan_text(phase: str, planned: Any) -> str:
     """The Constraints tab's planned-path block: what acts and the posture task."""
     return f"**{phase}**\n\n{posture_text(planned.posture_active)}"
-
-
-def teaching_text(snap: Snapshot) -> str:
-    info = snap.teaching
-    if info is None:
-        return "teaching information not available yet"
-
-    def fmt(a: np.ndarray) -> str:
-        return ", ".join(f"{v:.3g}" for v in np.asarray(a))
-
-    near = info.as_distance < 0.1
-    return "\n\n".join(
-        [
-            "**DOF budget**",
-            f"n = {info.n} joints · primary (base attitude) {info.primary_dim} · "
-            f"end effector {info.ee_dim} · remaining redundancy **{info.redundancy}**",
-            "**Singular values**",
-            f"J_b: [{fmt(info.sigma_J_b)}]",
-            f"J_g: [{fmt(info.sigma_J_g)}]",
-            f"J_g P: [{fmt(info.sigma_J_gP)}]",
-            f"**Algorithmic-singularity distance** σ(J_g P)/σ_min(J_g) = {info.as_distance:.3f}"
-            + (" — ⚠ close to an algorithmic singularity" if near else ""),
-            f"**Running law** ({snap.settings.solver})",
-            info.equation,
-        ]
-    )
