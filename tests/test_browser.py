@@ -136,10 +136,12 @@ def test_numeric_target_entry_moves_the_arm(sandbox: Sandbox, page) -> None:
 
 def _drag_thumb(page, slider, thumb: int, fraction: float) -> None:
     """Drag thumb ``thumb`` (0 lower, 1 upper) of a viser multi-slider to ``fraction``."""
+    slider.scroll_into_view_if_needed()
     track = slider.locator(".multi-slider-track").bounding_box()
     box = slider.locator(".multi-slider-thumb").nth(thumb).bounding_box()
     assert track is not None and box is not None
-    x0, y0 = box["x"] + box["width"] / 2, box["y"] + box["height"] / 2
+    # the thumb's left part: at the track's right end the panel's scrollbar covers the rest
+    x0, y0 = box["x"] + box["width"] / 4, box["y"] + box["height"] / 2
     page.mouse.move(x0, y0)
     page.mouse.down()
     x1 = track["x"] + fraction * track["width"]
@@ -315,8 +317,13 @@ def test_why_line_names_the_constraint_holding_the_arm(sandbox: Sandbox, page) -
         loop.update_targets(p_world_ee=target)
         line = page.locator("p", has_text="Why not at the target:").first
         line.wait_for(timeout=15_000)
-        wait_for(lambda: "limited by" in line.inner_text(), 15.0, "a 'limited by' reason")
-        text = line.inner_text()
+        seen: list[str] = []
+        wait_for(
+            lambda: "limited by" in (seen.append(line.inner_text()) or seen[-1]),
+            15.0,
+            "a 'limited by' reason",
+        )
+        text = seen[-1]
         assert "narrowed" in text, text
         assert sandbox.gui.publisher.why is not None
         assert sandbox.gui.publisher.why.kind == "limited"
@@ -411,3 +418,55 @@ def test_teaching_tab_renders_the_running_law_as_maths(sandbox: Sandbox, page) -
         assert page.locator("strong", has_text="rns-strict").count() >= 1  # highlighted
     finally:
         sandbox.loop.set_solver("hybrid")
+
+
+@pytest.mark.parametrize(("name", "width", "height"), [("desktop", 1280, 720), ("phone", 390, 844)])
+def test_screenshots_frame_the_robot_in_dark_space(
+    sandbox: Sandbox, page, name: str, width: int, height: int
+) -> None:
+    """A fresh page at each viewport: the robot is framed in the part the panel leaves
+    free (many lit pixels there, on a dark sky); the screenshot goes to static/."""
+    sandbox.loop.reset()
+    other = page.context.browser.new_page(viewport={"width": width, "height": height})
+    try:
+        other.goto(sandbox.url)
+        other.get_by_text("Role: driver").wait_for(timeout=30_000)
+        _dismiss_notifications(other)
+        time.sleep(2.5)  # the framing follows the first camera message; a few frames
+        png = other.screenshot()
+    finally:
+        other.close()
+    image = _image(png)
+    # The free part: left 60 % of a landscape screen, top 35 % of a portrait one.
+    free = image[:, : int(0.6 * width)] if width > height else image[: int(0.35 * height)]
+    luminance = free.mean(axis=2)
+    lit = (luminance > 70).mean()
+    assert np.median(luminance) < 40, "the sky is not dark"
+    assert lit > 0.04, f"only {100 * lit:.1f} % lit pixels: the robot is not in the free part"
+    left, right = (luminance[:, :20] > 70).mean(), (luminance[:, -20:] > 70).mean()
+    assert max(left, right) < 0.3, "the robot runs off the edge of the free part"
+    (SCREENSHOT.parent / f"screenshot-{name}.png").write_bytes(png)
+
+
+def test_clearance_pair_is_drawn_with_its_distance(sandbox: Sandbox, page) -> None:
+    """The obstacle 15 cm above the end effector: the pair in its buffer is a line between
+    coal's nearest points, labelled with their distance."""
+    loop, overlay = sandbox.loop, sandbox.gui.scene.overlay
+    loop.reset()
+    wait_for(lambda: loop.snapshot.result is not None, 5.0, "a step")
+    ee = loop.snapshot.result.p_world_ee
+    radius = float(loop.snapshot.targets.obstacle_radius)
+    try:
+        loop.update_targets(obstacle_center=ee + np.array([0.0, 0.0, radius + 0.15]))
+        wait_for(lambda: overlay.shown_pair is not None, 10.0, "a clearance pair drawn")
+        name, distance = overlay.shown_pair
+        settings = loop.snapshot.settings
+        assert name.endswith("obstacle clearance")
+        assert 0.0 < distance < settings.clearance_min + settings.clearance_buffer
+        assert overlay.line.visible and overlay.label.visible
+        assert overlay.label.text.endswith(" mm") and "–obstacle" in overlay.label.text
+        a, b = np.asarray(overlay.line.points)[0]
+        assert np.linalg.norm(a - b) == pytest.approx(distance, abs=0.02)  # moving arm
+    finally:
+        loop.reset()
+    wait_for(lambda: overlay.shown_pair is None, 10.0, "the pair gone after the reset")

@@ -34,10 +34,17 @@ from .teaching import TeachingTab
 from .viewport import ViewportFraming
 
 LEGEND = (
+    "Tints on the robot: <span style='color:rgb(255,140,0)'>■</span> in its buffer · "
+    "<span style='color:rgb(230,30,30)'>■</span> at the limit · none: free "
+    "(details: Constraints tab)"
+)
+LEGEND_FULL = (
     "**On the robot**: a link or joint is tinted by its most active constraint — "
     "<span style='color:rgb(255,140,0)'>■</span> amber: in its buffer zone · "
     "<span style='color:rgb(230,30,30)'>■</span> red: at the limit · no tint: free. "
-    "The nearest clearance pair in its buffer is a line with its distance."
+    "A joint constraint tints the joint's ring and the link it moves; a clearance "
+    "constraint tints both bodies, and the most active clearance pair is drawn as a "
+    "line between its nearest points, labelled with their distance."
 )
 GHOST_OFF = "off"
 
@@ -169,6 +176,10 @@ class SandboxGui:
                 preset_buttons = gui.add_button_group("Preset", ("Start", "Stop"))
                 on(preset_buttons, self._on_preset, "on_click")
             with gui.add_folder("Obstacle"):
+                self.obstacle_position = gui.add_vector3(
+                    "Centre [m]", tuple(np.round(t.obstacle_center, 4)), step=0.01
+                )
+                on(self.obstacle_position, self._on_obstacle_position)
                 self.obstacle_radius = gui.add_slider(
                     "Radius [m]", 0.05, 1.0, 0.01, float(t.obstacle_radius)
                 )
@@ -203,7 +214,7 @@ class SandboxGui:
             self.joint_table = gui.add_markdown("")
 
         with tabs.add_tab("Constraints"):
-            gui.add_markdown(LEGEND)
+            gui.add_markdown(LEGEND_FULL)
             self.plan_phase = gui.add_markdown("planned path: idle")
             self.constraint_list = gui.add_markdown("no active constraint")
 
@@ -335,6 +346,21 @@ class SandboxGui:
             return
         space.show_grid(self.show_grid.value)
         space.show_shadows(self.show_shadows.value)
+
+    def _on_obstacle_position(self, event: viser.GuiEvent) -> None:
+        if self.gate.spectator(event):
+            self.shown.forget("obstacle_position")
+            return
+
+        def send() -> None:
+            center = finite_vector(event.target.value, "obstacle centre")
+            near_target(center, self.loop.snapshot.q[0:3], "the obstacle")
+            self.loop.update_targets(obstacle_center=center)
+
+        if self.gate.command(event, send):
+            self.last_edit["obstacle_position"] = time.monotonic()
+        else:
+            self._revert_field("obstacle_position")
 
     def _on_obstacle_radius(self, event: viser.GuiEvent) -> None:
         radius = self.loop.snapshot.targets.obstacle_radius

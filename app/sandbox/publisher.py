@@ -65,6 +65,7 @@ class PanelView(Protocol):
     # input handles the publisher keeps in step with the loop
     algorithm: Any
     ee_position: Any
+    obstacle_position: Any
     ee_rpy: Any
     base_rpy: Any
 
@@ -214,6 +215,7 @@ class Publisher:
         recent = {k for k, v in gui.last_edit.items() if now - v < 1.5}
         for key, handle, value in (
             ("ee_position", gui.ee_position, tuple(np.round(t.p_world_ee, 4))),
+            ("obstacle_position", gui.obstacle_position, tuple(np.round(t.obstacle_center, 4))),
             ("ee_rpy", gui.ee_rpy, tuple(np.round(rpy_deg(t.R_world_ee), 2))),
             ("base_rpy", gui.base_rpy, tuple(np.round(rpy_deg(t.R_world_base), 2))),
         ):

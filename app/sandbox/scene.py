@@ -60,6 +60,19 @@ class Shown:
         self._values.pop(key, None)
 
 
+GIZMO_EE = 0.17  # end-effector gizmo size per metre of arm length
+GIZMO_OBSTACLE = 0.13  # obstacle gizmo size per metre of arm length
+
+
+def arm_length(urdf: yourdfpy.URDF) -> float:
+    """[m] sum of the moving joints' offsets: the arm's size, to scale the gizmos by."""
+    total = 0.0
+    for joint in urdf.robot.joints:
+        if joint.type in ("revolute", "continuous", "prismatic") and joint.origin is not None:
+            total += float(np.linalg.norm(np.asarray(joint.origin)[:3, 3]))
+    return max(total, 0.5)
+
+
 def load_urdf(robot: RobotModel) -> yourdfpy.URDF:
     """The robot's URDF with meshes, resolved by the robot's own (safe) mesh resolver."""
 
@@ -90,7 +103,9 @@ class Scene:
         self.space = SpaceDressing(server, robot, "/base")
         s.add_frame("/world_axes", axes_length=0.3, axes_radius=0.01)
         self.base_frame = s.add_frame("/base", axes_length=0.5, axes_radius=0.012)
-        self.urdf_vis = ViserUrdf(server, load_urdf(robot), root_node_name="/base")
+        urdf = load_urdf(robot)
+        reach = arm_length(urdf)
+        self.urdf_vis = ViserUrdf(server, urdf, root_node_name="/base")
         self.ghost_frame = s.add_frame("/ghost_base", show_axes=False, visible=False)
         self.ghost_vis = ViserUrdf(
             server,
@@ -101,7 +116,7 @@ class Scene:
         t = snap.targets
         self.ee_gizmo = s.add_transform_controls(
             "/targets/ee",
-            scale=0.35,
+            scale=GIZMO_EE * reach,
             position=t.p_world_ee,
             wxyz=quat_wxyz_from_matrix(t.R_world_ee),
             depth_test=False,
@@ -125,11 +140,17 @@ class Scene:
             depth_test=False,
         )
         self.obstacle_gizmo = s.add_transform_controls(
-            "/obstacle", scale=0.3, disable_rotations=True, position=t.obstacle_center
-        )
+            "/obstacle", scale=GIZMO_OBSTACLE * reach, disable_rotations=True,
+            position=t.obstacle_center,
+        )  # fmt: skip
         self.obstacle_sphere = s.add_icosphere(
             "/obstacle/sphere", radius=t.obstacle_radius, color=(200, 60, 200), opacity=0.35
         )
+        # Depth cue: the obstacle's distance from the end effector, on the obstacle.
+        self.obstacle_label = s.add_label(
+            "/obstacle/distance", "", anchor="bottom-center", font_screen_scale=0.7,
+            position=(0.0, 0.0, t.obstacle_radius + 0.05),
+        )  # fmt: skip
         self.trail = s.add_line_segments(
             "/trail", points=np.zeros((1, 2, 3)), colors=(255, 200, 0), thickness=0.008
         )
@@ -240,6 +261,12 @@ class Scene:
         if "obstacle" not in self.dragging:
             shown.set("gizmo:obstacle", self.obstacle_gizmo, "position", t.obstacle_center, 1e-5)
         shown.set("obstacle_r", self.obstacle_sphere, "radius", float(t.obstacle_radius), 1e-4)
+        if snap.result is not None:
+            gap = np.linalg.norm(t.obstacle_center - snap.result.p_world_ee) - t.obstacle_radius
+            text = f"obstacle {gap:.2f} m from the ee"
+            shown.set("obstacle_label", self.obstacle_label, "text", text)
+            top = np.array([0.0, 0.0, float(t.obstacle_radius) + 0.05])
+            shown.set("obstacle_label_z", self.obstacle_label, "position", top, 1e-3)
 
     def color_constraints(self, snap: Snapshot, shown: Shown) -> dict[str, Activity]:
         """Tint the links and joints by their most active constraint (see :mod:`.overlay`)."""
