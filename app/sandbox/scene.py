@@ -82,6 +82,25 @@ def load_urdf(robot: RobotModel) -> yourdfpy.URDF:
     return yourdfpy.URDF.load(str(robot.urdf_path), filename_handler=handler)
 
 
+def arm_only_urdf(robot: RobotModel) -> yourdfpy.URDF:
+    """The robot's URDF without the satellite body's visuals (the base link and what is
+    fixed to it): the ghost's bus would sit on the real one and flicker (z-fighting)."""
+    urdf = load_urdf(robot)
+    body, grown = {urdf.base_link}, True
+    while grown:
+        fixed = {j.child for j in urdf.robot.joints if j.type == "fixed" and j.parent in body}
+        grown = not fixed <= body
+        body |= fixed
+    for link in urdf.robot.links:
+        if link.name in body:
+            link.visuals = []
+
+    def handler(fname: str) -> str:
+        return robot.resolve_mesh(fname)
+
+    return yourdfpy.URDF(robot=urdf.robot, filename_handler=handler)
+
+
 def base_wxyz(q: np.ndarray) -> np.ndarray:
     """The base orientation of configuration ``q`` as viser's (w, x, y, z)."""
     return np.array([q[6], q[3], q[4], q[5]])  # pinocchio stores (x, y, z, w)
@@ -109,7 +128,7 @@ class Scene:
         self.ghost_frame = s.add_frame("/ghost_base", show_axes=False, visible=False)
         self.ghost_vis = ViserUrdf(
             server,
-            load_urdf(robot),
+            arm_only_urdf(robot),
             root_node_name="/ghost_base",
             mesh_color_override=(0.35, 0.6, 1.0, 0.35),
         )

@@ -25,7 +25,7 @@ def star_field(rng: np.random.Generator, count: int = STAR_COUNT) -> tuple[np.nd
     (count, 3) uint8 colours (white to pale blue/yellow, most of them faint)."""
     v = rng.normal(size=(count, 3))
     points = STAR_RADIUS * v / np.linalg.norm(v, axis=1, keepdims=True)
-    brightness = np.clip(rng.power(6.0, size=count) ** 3, 0.25, 1.0)  # few bright ones
+    brightness = 0.3 + 0.7 * rng.random(count) ** 3  # most faint, a few bright
     tint = rng.uniform(-1.0, 1.0, size=count)
     warm, cool = np.maximum(tint, 0.0), np.maximum(-tint, 0.0)
     rgb = np.stack((1.0 - 0.12 * warm, np.full(count, 0.96), 1.0 - 0.2 * cool), axis=1)
