@@ -9,11 +9,12 @@ import time
 import urllib.request
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from space_teleop.app.bench.browser import CHROMIUM, CHROMIUM_ARGS
 from space_teleop.app.cli import main
-from space_teleop.app.headless.export_demo import RECORDING
+from space_teleop.app.headless.export_demo import PLOTS, RECORDING
 from space_teleop.app.sandbox.net import free_port
 
 COMMITTED = Path(__file__).resolve().parents[1] / "static" / "demo"
@@ -29,9 +30,11 @@ def demo_dir(tmp_path_factory) -> Path:
 
 def test_demo_files(demo_dir: Path):
     names = sorted(p.name for p in demo_dir.iterdir())
-    assert names == ["demo.json", "index.html", RECORDING]
+    assert names == ["demo.json", "index.html", PLOTS, RECORDING]
     html = (demo_dir / "index.html").read_text()
-    assert "playbackPath=recording.viser" in html
+    assert "playbackPath=recording.viser" in html and "&darkMode" in html
+    assert "<h1>circle · hybrid" in html and "radius 12 cm" in html  # title, caption
+    assert f"src='{PLOTS}'" in html
     assert sum(p.stat().st_size for p in demo_dir.iterdir()) < 3e6
 
 
@@ -92,6 +95,11 @@ def test_demo_plays_in_a_browser(demo_dir: Path):
     assert "playbackPath=recording.viser" in url
     assert not errors, errors
     _assert_moving(first, second)
+    from PIL import Image
+
+    image = Image.open(io.BytesIO(first)).convert("RGB")
+    sky = np.asarray(image.crop((600, 0, 800, 60))).mean(axis=2)  # top right: sky only
+    assert np.median(sky) < 40, "the demo's sky is not dark"
 
 
 def test_committed_demo_plays():

@@ -1,9 +1,10 @@
 """A viser scene recording (``.viser``) of a headless run, played back by the viser client.
 
-The scene is built like the GUI's (a ``/base`` frame whose pose is set each frame,
-the URDF under it through :class:`viser.extras.ViserUrdf`, the end-effector target
-and the obstacle), on a viser server used only for serialization: it binds
-127.0.0.1 on a free port, no client ever connects, and it is stopped at the end.
+The scene is built like the GUI's (the space dressing, a ``/base`` frame whose pose
+is set each frame, the URDF under it through :class:`viser.extras.ViserUrdf`, the
+end-effector target, its recent path as a trail, and the obstacle), on a viser
+server used only for serialization: it binds 127.0.0.1 on a free port, no client ever
+connects, and it is stopped at the end.
 """
 
 from __future__ import annotations
@@ -13,6 +14,7 @@ import io
 from pathlib import Path
 
 import numpy as np
+import pinocchio as pin
 import viser
 from viser.extras import ViserUrdf
 
@@ -22,6 +24,10 @@ from space_teleop.planner.types import Targets
 
 from ..sandbox.net import free_port
 from ..sandbox.scene import base_wxyz, load_urdf
+from ..sandbox.space import SpaceDressing
+
+TRAIL_POINTS = 240  # end-effector positions drawn behind it (the motion's shape)
+TRAIL_COLOR = (255, 200, 0)
 
 
 class SceneRecorder:
@@ -44,7 +50,7 @@ class SceneRecorder:
         s = self.server.scene
         s.set_up_direction("+z")
         self.serializer = self.server.get_scene_serializer()
-        s.add_grid("/grid", width=8.0, height=8.0, position=(1.0, 0.0, -1.0))
+        SpaceDressing(self.server, self.robot, "/base")  # stars, sunlight, solar cells
         s.add_frame("/world_axes", axes_length=0.3, axes_radius=0.01)
         self.base = s.add_frame("/base", axes_length=0.5, axes_radius=0.012)
         self.urdf = load_urdf(self.robot)
@@ -52,7 +58,7 @@ class SceneRecorder:
         names = list(self.urdf.actuated_joint_names)
         self._order = [self.robot.joint_names.index(n) for n in names]
         self.target = s.add_icosphere(
-            "/targets/ee", radius=0.03, color=(255, 170, 0), position=targets.p_world_ee
+            "/targets/ee", radius=0.04, color=(255, 140, 0), position=targets.p_world_ee
         )
         self.desired = s.add_frame(
             "/targets/base_desired",
@@ -67,6 +73,12 @@ class SceneRecorder:
             opacity=0.35,
             position=targets.obstacle_center,
         )
+        self._data = self.robot.model.createData()
+        self._trail: list[np.ndarray] = []
+        self.trail = s.add_line_segments(
+            "/trail", points=np.zeros((1, 2, 3), np.float32), colors=TRAIL_COLOR,
+            thickness=5.0, thickness_units="screen",
+        )  # fmt: skip
 
     def due(self, t: float) -> bool:
         return self._last_t is None or t >= self._last_t + self.period - 1e-12
@@ -84,6 +96,12 @@ class SceneRecorder:
         self.desired.position = q[0:3]
         self.desired.wxyz = quat_wxyz_from_matrix(targets.R_world_base)
         self.obstacle.position = targets.obstacle_center
+        pin.forwardKinematics(self.robot.model, self._data, q)
+        ee = pin.updateFramePlacement(self.robot.model, self._data, self.robot.ee_frame_id)
+        self._trail = [*self._trail[-(TRAIL_POINTS - 1) :], ee.translation.copy()]
+        if len(self._trail) >= 2:
+            points = np.asarray(self._trail, dtype=np.float32)
+            self.trail.points = np.stack((points[:-1], points[1:]), axis=1)
 
     @property
     def frames(self) -> int:
