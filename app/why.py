@@ -5,8 +5,8 @@ Used by the sandbox's Control tab (every panel refresh) and by a headless run's 
 :data:`THRESHOLD_MM`:
 
 - **out of reach**: the planner flags the target beyond the arm's reach;
-- **closing in** (not a fault): the error shrinks; **speed-limited** when it shrinks at
-  the end-effector speed cap;
+- **closing in** (not a fault): the error shrinks (fast enough to be gone within
+  :data:`MAX_ETA_S`); **speed-limited** when it shrinks at the end-effector speed cap;
 - the error does not shrink and **a constraint holds the arm** (the most active one,
   "range narrowed" when its joint's range is narrower than the URDF's);
 - **near an algorithmic singularity** (σ_k(J_g P)/σ_min(J_g) below 0.1);
@@ -21,6 +21,7 @@ from dataclasses import dataclass
 THRESHOLD_MM = 10.0  # [mm] ee error below which nothing needs explaining
 WINDOW_S = 1.0  # [s] the closing rate is measured over this much history
 PROGRESS_MM_S = 2.0  # [mm/s] a closing rate below this is no progress
+MAX_ETA_S = 30.0  # [s] closing slower than error / this is a creep, not progress
 SPEED_FRACTION = 0.8  # of the ee speed cap: closing this fast is "speed-limited"
 AS_NEAR = 0.1  # algorithmic-singularity distance below which it is named
 
@@ -86,7 +87,7 @@ def explain(
         )
     if paused:
         rate_mm_s = None
-    if rate_mm_s is not None and rate_mm_s >= PROGRESS_MM_S:
+    if rate_mm_s is not None and rate_mm_s >= max(PROGRESS_MM_S, ee_mm / MAX_ETA_S):
         eta = ee_mm / rate_mm_s
         if ee_max_speed is not None and rate_mm_s >= SPEED_FRACTION * 1e3 * ee_max_speed:
             return Why(

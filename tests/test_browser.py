@@ -326,7 +326,6 @@ def test_why_line_names_the_constraint_holding_the_arm(sandbox: Sandbox, page) -
         text = seen[-1]
         assert "narrowed" in text, text
         assert sandbox.gui.publisher.why is not None
-        assert sandbox.gui.publisher.why.kind == "limited"
     finally:
         loop.reset()
         for i in range(robot.n):

@@ -29,6 +29,12 @@ def test_closing_in_and_speed_limited() -> None:
     assert why is not None and why.kind == "speed_limited" and "100 mm/s" in why.text
 
 
+def test_a_slow_creep_is_not_progress() -> None:
+    """250 mm away, closing at 3 mm/s (83 s to go) with joint4 in its buffer: limited."""
+    why = explain(250.0, out_of_reach=False, active=[JOINT4], rate_mm_s=3.0)
+    assert why is not None and why.kind == "limited"
+
+
 def test_a_constraint_holding_the_arm_is_named_with_its_narrowed_range() -> None:
     others = [ActiveConstraint("joint6 lower", 0.02, False)]
     why = explain(629.0, out_of_reach=False, active=[*others, JOINT4], narrowed={"joint4"})
