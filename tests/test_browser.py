@@ -98,6 +98,34 @@ def test_robot_renders(sandbox: Sandbox, page) -> None:
     assert len(np.unique(np.asarray(a).reshape(-1, 3), axis=0)) > 500
 
 
+@pytest.mark.parametrize(("name", "width", "height"), [("desktop", 1280, 720), ("phone", 390, 844)])
+def test_screenshots_frame_the_robot_in_dark_space(
+    sandbox: Sandbox, page, name: str, width: int, height: int
+) -> None:
+    """A fresh page at each viewport: the robot is framed in the part the panel leaves
+    free (many lit pixels there, on a dark sky); the screenshot goes to static/."""
+    sandbox.loop.reset()
+    other = page.context.browser.new_page(viewport={"width": width, "height": height})
+    try:
+        other.goto(sandbox.url)
+        other.get_by_text("Role: driver").wait_for(timeout=30_000)
+        _dismiss_notifications(other)
+        time.sleep(2.5)  # the framing follows the first camera message; a few frames
+        png = other.screenshot()
+    finally:
+        other.close()
+    image = _image(png)
+    # The free part: left 60 % of a landscape screen, top 35 % of a portrait one.
+    free = image[:, : int(0.6 * width)] if width > height else image[: int(0.35 * height)]
+    luminance = free.mean(axis=2)
+    lit = (luminance > 70).mean()
+    assert np.median(luminance) < 40, "the sky is not dark"
+    assert lit > 0.04, f"only {100 * lit:.1f} % lit pixels: the robot is not in the free part"
+    left, right = (luminance[:, :20] > 70).mean(), (luminance[:, -20:] > 70).mean()
+    assert max(left, right) < 0.3, "the robot runs off the edge of the free part"
+    (SCREENSHOT.parent / f"screenshot-{name}.png").write_bytes(png)
+
+
 def test_algorithm_dropdown_switches_the_solver(sandbox: Sandbox, page) -> None:
     open_tab(page, "Control")
     input_by_label(page, "Algorithm").click()
@@ -417,34 +445,6 @@ def test_teaching_tab_renders_the_running_law_as_maths(sandbox: Sandbox, page) -
         assert page.locator("strong", has_text="rns-strict").count() >= 1  # highlighted
     finally:
         sandbox.loop.set_solver("hybrid")
-
-
-@pytest.mark.parametrize(("name", "width", "height"), [("desktop", 1280, 720), ("phone", 390, 844)])
-def test_screenshots_frame_the_robot_in_dark_space(
-    sandbox: Sandbox, page, name: str, width: int, height: int
-) -> None:
-    """A fresh page at each viewport: the robot is framed in the part the panel leaves
-    free (many lit pixels there, on a dark sky); the screenshot goes to static/."""
-    sandbox.loop.reset()
-    other = page.context.browser.new_page(viewport={"width": width, "height": height})
-    try:
-        other.goto(sandbox.url)
-        other.get_by_text("Role: driver").wait_for(timeout=30_000)
-        _dismiss_notifications(other)
-        time.sleep(2.5)  # the framing follows the first camera message; a few frames
-        png = other.screenshot()
-    finally:
-        other.close()
-    image = _image(png)
-    # The free part: left 60 % of a landscape screen, top 35 % of a portrait one.
-    free = image[:, : int(0.6 * width)] if width > height else image[: int(0.35 * height)]
-    luminance = free.mean(axis=2)
-    lit = (luminance > 70).mean()
-    assert np.median(luminance) < 40, "the sky is not dark"
-    assert lit > 0.04, f"only {100 * lit:.1f} % lit pixels: the robot is not in the free part"
-    left, right = (luminance[:, :20] > 70).mean(), (luminance[:, -20:] > 70).mean()
-    assert max(left, right) < 0.3, "the robot runs off the edge of the free part"
-    (SCREENSHOT.parent / f"screenshot-{name}.png").write_bytes(png)
 
 
 def test_clearance_pair_is_drawn_with_its_distance(sandbox: Sandbox, page) -> None:
