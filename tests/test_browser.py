@@ -98,6 +98,34 @@ def test_robot_renders(sandbox: Sandbox, page) -> None:
     assert len(np.unique(np.asarray(a).reshape(-1, 3), axis=0)) > 500
 
 
+@pytest.mark.parametrize(("name", "width", "height"), [("desktop", 1280, 720), ("phone", 390, 844)])
+def test_screenshots_frame_the_robot_in_dark_space(
+    sandbox: Sandbox, page, name: str, width: int, height: int
+) -> None:
+    """A fresh page at each viewport: the robot is framed in the part the panel leaves
+    free (many lit pixels there, on a dark sky); the screenshot goes to static/."""
+    sandbox.loop.reset()
+    other = page.context.browser.new_page(viewport={"width": width, "height": height})
+    try:
+        other.goto(sandbox.url)
+        other.get_by_text("Role: driver").wait_for(timeout=30_000)
+        _dismiss_notifications(other)
+        time.sleep(2.5)  # the framing follows the first camera message; a few frames
+        png = other.screenshot()
+    finally:
+        other.close()
+    image = _image(png)
+    # The free part: left 60 % of a landscape screen, top 35 % of a portrait one.
+    free = image[:, : int(0.6 * width)] if width > height else image[: int(0.35 * height)]
+    luminance = free.mean(axis=2)
+    lit = (luminance > 70).mean()
+    assert np.median(luminance) < 40, "the sky is not dark"
+    assert lit > 0.04, f"only {100 * lit:.1f} % lit pixels: the robot is not in the free part"
+    left, right = (luminance[:, :20] > 70).mean(), (luminance[:, -20:] > 70).mean()
+    assert max(left, right) < 0.3, "the robot runs off the edge of the free part"
+    (SCREENSHOT.parent / f"screenshot-{name}.png").write_bytes(png)
+
+
 def test_algorithm_dropdown_switches_the_solver(sandbox: Sandbox, page) -> None:
     open_tab(page, "Control")
     input_by_label(page, "Algorithm").click()
@@ -136,10 +164,12 @@ def test_numeric_target_entry_moves_the_arm(sandbox: Sandbox, page) -> None:
 
 def _drag_thumb(page, slider, thumb: int, fraction: float) -> None:
     """Drag thumb ``thumb`` (0 lower, 1 upper) of a viser multi-slider to ``fraction``."""
+    slider.scroll_into_view_if_needed()
     track = slider.locator(".multi-slider-track").bounding_box()
     box = slider.locator(".multi-slider-thumb").nth(thumb).bounding_box()
     assert track is not None and box is not None
-    x0, y0 = box["x"] + box["width"] / 2, box["y"] + box["height"] / 2
+    # the thumb's left part: at the track's right end the panel's scrollbar covers the rest
+    x0, y0 = box["x"] + box["width"] / 4, box["y"] + box["height"] / 2
     page.mouse.move(x0, y0)
     page.mouse.down()
     x1 = track["x"] + fraction * track["width"]
@@ -196,3 +226,246 @@ def test_view_only_second_browser_is_a_spectator(sandbox: Sandbox, page) -> None
     finally:
         sandbox.roles.view_only = False
         sandbox.gui._refresh_roles()
+
+
+# ----------------------------------------------------------------------------- visuals
+
+
+def _image(png: bytes) -> np.ndarray:
+    from PIL import Image
+
+    return np.asarray(Image.open(io.BytesIO(png)).convert("RGB")).astype(int)
+
+
+def _dismiss_notifications(page) -> None:
+    close = page.locator(".mantine-Notification-closeButton")
+    for i in range(close.count()):
+        close.nth(i).click()
+
+
+def _project(client, points: np.ndarray, width: int, height: int) -> np.ndarray:
+    """(k, 2) pixel coordinates of world ``points`` in ``client``'s view (viser's camera:
+    OpenCV convention, +z forward, +y down; ``fov`` vertical)."""
+    w, x, y, z = client.camera.wxyz
+    R = np.array(
+        [
+            [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
+            [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
+            [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
+        ]
+    )
+    local = (np.asarray(points) - client.camera.position) @ R  # R^T (p − c), row-wise
+    f = 0.5 * height / np.tan(0.5 * client.camera.fov)
+    return np.column_stack(
+        (0.5 * width + f * local[:, 0] / local[:, 2], 0.5 * height + f * local[:, 1] / local[:, 2])
+    )
+
+
+def _amber_pixels(image: np.ndarray, box: tuple[int, int, int, int]) -> int:
+    """Pixels of the overlay's amber hue (18–36°, saturated, lit or shaded) in ``box``;
+    the bus's gold foil (hue ≈ 43°) does not count."""
+    x0, y0, x1, y1 = box
+    rgb = image[y0:y1, x0:x1].astype(float) / 255.0
+    hi, lo = rgb.max(axis=2), rgb.min(axis=2)
+    r, g = rgb[..., 0], rgb[..., 1]
+    chroma = np.maximum(hi - lo, 1e-9)
+    hue = 60.0 * (g - rgb[..., 2]) / chroma  # valid where red is the largest channel
+    amber = (r == hi) & (hi > 0.35) & (chroma / np.maximum(hi, 1e-9) > 0.55)
+    return int((amber & (hue > 18.0) & (hue < 36.0)).sum())
+
+
+def test_background_is_dark_space(sandbox: Sandbox, page) -> None:
+    open_tab(page, "Control")
+    _dismiss_notifications(page)
+    time.sleep(1.0)
+    image = _image(page.screenshot())
+    h, w, _ = image.shape
+    sky = image[: h // 6, : w // 3]  # top-left corner: sky only, away from robot and panel
+    luminance = sky.mean(axis=2)
+    assert np.median(luminance) < 40, f"sky median luminance {np.median(luminance):.0f}"
+    assert (luminance > 150).mean() < 0.05  # stars are points, not a light background
+    assert (luminance > 120).sum() >= 3, "no star in the top-left sky"
+    assert not sandbox.gui.scene.space.grid.visible  # no floor grid by default
+
+
+def test_link_in_its_buffer_is_tinted_on_screen(sandbox: Sandbox, page, tmp_path: Path) -> None:
+    """joint4's upper bound just above its angle: link4 shows amber in its screen region
+    (and did not before)."""
+    robot, loop = sandbox.robot, sandbox.loop
+    open_tab(page, "Control")
+    _dismiss_notifications(page)
+    loop.reset()
+    for i in range(robot.n):  # the earlier tests narrowed some ranges
+        if robot.joints[i].bounded:
+            loop.set_joint_range(i, float(robot.lower[i]), float(robot.upper[i]))
+    wait_for(lambda: not loop.snapshot.result.active_constraints, 10.0, "no active constraint")
+    time.sleep(1.0)
+    client = next(iter(sandbox.server.get_clients().values()))
+    size = page.viewport_size
+    joints = loop.snapshot.result.p_world_joints
+    ends = _project(client, joints[3:5], size["width"], size["height"])  # joint4 → joint5
+    x0, y0 = np.floor(ends.min(axis=0) - 40).astype(int).clip(0)
+    x1, y1 = np.ceil(ends.max(axis=0) + 40).astype(int)
+    box = (int(x0), int(y0), min(int(x1), size["width"]), min(int(y1), size["height"]))
+    before = page.screenshot()
+    free = _amber_pixels(_image(before), box)
+
+    theta4 = robot.theta(loop.snapshot.q)[3]
+    loop.set_joint_range(3, float(robot.lower[3]), float(theta4 + np.deg2rad(3.0)))
+    wait_for(
+        lambda: "joint4 upper" in loop.snapshot.result.active_constraints, 10.0, "joint4 active"
+    )
+    wait_for(lambda: sandbox.gui.scene.overlay.links["link4"][0].visible, 5.0, "the tint")
+    time.sleep(1.5)  # a few frames of the software renderer
+    after = page.screenshot()
+    tinted = _amber_pixels(_image(after), box)
+    (tmp_path / "free.png").write_bytes(before)
+    (tmp_path / "tinted.png").write_bytes(after)
+    loop.set_joint_range(3, float(robot.lower[3]), float(robot.upper[3]))
+    # (the end effector's orange accent may show in the box: a few pixels before)
+    assert free < tinted / 5, f"{free} amber pixels around link4 while free ({tmp_path})"
+    assert tinted > 400, f"only {tinted} amber pixels around link4, box {box} ({tmp_path})"
+
+
+def test_why_line_names_the_constraint_holding_the_arm(sandbox: Sandbox, page) -> None:
+    """Every joint's range narrowed to ±0.5° around its angle, the target 0.25 m away: the
+    Control tab says which constraint holds the arm."""
+    robot, loop = sandbox.robot, sandbox.loop
+    open_tab(page, "Control")
+    loop.reset()
+    time.sleep(0.5)
+    theta = robot.theta(loop.snapshot.q)
+    try:
+        for i in range(robot.n):
+            if robot.joints[i].bounded:
+                lo = max(float(robot.lower[i]), theta[i] - np.deg2rad(0.5))
+                hi = min(float(robot.upper[i]), theta[i] + np.deg2rad(0.5))
+                loop.set_joint_range(i, lo, hi)
+        target = loop.snapshot.targets.p_world_ee + np.array([0.0, 0.0, -0.25])
+        loop.update_targets(p_world_ee=target)
+        line = page.locator("p", has_text="Why not at the target:").first
+        line.wait_for(timeout=15_000)
+        seen: list[str] = []
+        wait_for(
+            lambda: "limited by" in (seen.append(line.inner_text()) or seen[-1]),
+            15.0,
+            "a 'limited by' reason",
+        )
+        text = seen[-1]
+        assert "narrowed" in text, text
+        assert sandbox.gui.publisher.why is not None
+    finally:
+        loop.reset()
+        for i in range(robot.n):
+            if robot.joints[i].bounded:
+                loop.set_joint_range(i, float(robot.lower[i]), float(robot.upper[i]))
+
+
+def _vector_inputs(page, label: str):
+    first = input_by_label(page, label)
+    return first.locator("xpath=ancestor::div[contains(@class,'mantine-Flex-root')][1]").locator(
+        "input"
+    )
+
+
+def test_limits_typed_exactly_restored_and_reset(sandbox: Sandbox, page) -> None:
+    """Typing 115° gives 115° (the slider's drag gave 102°); the slider's label shows the
+    angle; "Restore URDF range" and Reset bring the URDF range back."""
+    robot, loop = sandbox.robot, sandbox.loop
+    open_tab(page, "Limits")
+    upper = _vector_inputs(page, "joint1 lower, upper").nth(1)
+    upper.fill("115")
+    upper.press("Enter")
+    upper.press("Tab")
+    wait_for(lambda: abs(np.rad2deg(loop.snapshot.upper[0]) - 115.0) < 1e-6, 5.0, "upper = 115°")
+    theta1 = np.rad2deg(robot.theta(loop.snapshot.q)[0])
+    page.locator("label", has_text="joint1 [°] · now").first.wait_for(timeout=5_000)
+    shown = page.locator("label", has_text="joint1 [°] · now").first.inner_text()
+    assert abs(float(shown.split("now")[1]) - theta1) < 1.0, shown
+    page.get_by_role("button", name="Restore URDF range").first.click()
+    wait_for(lambda: loop.snapshot.upper[0] == robot.upper[0], 5.0, "joint1's URDF range")
+
+    loop.set_joint_range(3, float(robot.lower[3]), float(robot.upper[3]) - 0.5)
+    wait_for(lambda: loop.snapshot.upper[3] < robot.upper[3] - 0.4, 5.0, "joint4 narrowed")
+    open_tab(page, "Control")
+    page.get_by_role("button", name="Reset").click()
+    wait_for(lambda: loop.snapshot.upper[3] == robot.upper[3], 5.0, "Reset restores joint4")
+
+
+def test_malformed_limit_is_refused_with_a_message(sandbox: Sandbox, page) -> None:
+    """An upper bound beyond the URDF's is refused by name; the field shows the bound."""
+    robot, loop = sandbox.robot, sandbox.loop
+    open_tab(page, "Limits")
+    upper = _vector_inputs(page, "joint2 lower, upper").nth(1)
+    upper.fill("500")
+    upper.press("Enter")
+    upper.press("Tab")
+    page.get_by_text("outside the URDF limits").first.wait_for(timeout=10_000)
+    assert loop.snapshot.upper[1] == robot.upper[1]
+    hi = np.rad2deg(robot.upper[1])
+    wait_for(lambda: abs(float(upper.input_value()) - hi) < 0.01, 5.0, "the field reverted")
+
+
+def test_far_target_is_refused_with_a_message(sandbox: Sandbox, page) -> None:
+    """A 1000 m target typed in the panel is refused by name (the README's limit)."""
+    loop = sandbox.loop
+    open_tab(page, "Control")
+    before = loop.snapshot.targets.p_world_ee.copy()
+    x_input = _vector_inputs(page, "Position [m]").nth(0)
+    x_input.fill("1000")
+    x_input.press("Enter")
+    x_input.press("Tab")
+    page.get_by_text("targets farther than 10 m are refused").first.wait_for(timeout=10_000)
+    time.sleep(0.3)
+    assert np.array_equal(loop.snapshot.targets.p_world_ee, before)
+    wait_for(lambda: abs(float(x_input.input_value()) - before[0]) < 1e-3, 5.0, "reverted")
+
+
+def test_teaching_tab_renders_the_running_law_as_maths(sandbox: Sandbox, page) -> None:
+    """The law is an image (mathtext), swapped when the solver changes; symbols defined."""
+    teaching = sandbox.gui.teaching
+    open_tab(page, "Teaching")
+    page.get_by_text("Running law: hybrid").first.wait_for(timeout=10_000)
+    page.get_by_text("reaction null space").first.wait_for(timeout=5_000)
+    widths = (
+        "Array.from(document.images).map(i => [i.naturalWidth, i.getBoundingClientRect().width])"
+    )
+    wait_for(
+        lambda: sum(n > 250 and w > 200 for n, w in page.evaluate(widths)) >= 2,
+        10.0,
+        "the law and DOF images, shown at least 200 px wide",
+    )
+    hybrid = teaching.law.image.copy()
+    sandbox.loop.set_solver("rns-strict")
+    try:
+        page.get_by_text("Running law: rns-strict").first.wait_for(timeout=10_000)
+        assert teaching.law.image.shape != hybrid.shape or not np.array_equal(
+            teaching.law.image, hybrid
+        )
+        assert page.locator("strong", has_text="rns-strict").count() >= 1  # highlighted
+    finally:
+        sandbox.loop.set_solver("hybrid")
+
+
+def test_clearance_pair_is_drawn_with_its_distance(sandbox: Sandbox, page) -> None:
+    """The obstacle 15 cm above the end effector: the pair in its buffer is a line between
+    coal's nearest points, labelled with their distance."""
+    loop, overlay = sandbox.loop, sandbox.gui.scene.overlay
+    loop.reset()
+    wait_for(lambda: loop.snapshot.result is not None, 5.0, "a step")
+    ee = loop.snapshot.result.p_world_ee
+    radius = float(loop.snapshot.targets.obstacle_radius)
+    try:
+        loop.update_targets(obstacle_center=ee + np.array([0.0, 0.0, radius + 0.15]))
+        wait_for(lambda: overlay.shown_pair is not None, 10.0, "a clearance pair drawn")
+        name, distance = overlay.shown_pair
+        settings = loop.snapshot.settings
+        assert name.endswith("obstacle clearance")
+        assert 0.0 < distance < settings.clearance_min + settings.clearance_buffer
+        assert overlay.line.visible and overlay.label.visible
+        assert overlay.label.text.endswith(" mm") and "–obstacle" in overlay.label.text
+        a, b = np.asarray(overlay.line.points)[0]
+        assert np.linalg.norm(a - b) == pytest.approx(distance, abs=0.02)  # moving arm
+    finally:
+        loop.reset()
+    wait_for(lambda: overlay.shown_pair is None, 10.0, "the pair gone after the reset")

@@ -23,17 +23,28 @@ from space_teleop.planner.types import setting_fields
 from ..errors import AppError
 from ..loop.presets import PRESET_NAMES, check_preset
 from ..loop.validation import solver_names
-from .gate import ClientGate, finite_vector, matrix_from_rpy_deg, rpy_deg
+from .gate import ClientGate, finite_vector, matrix_from_rpy_deg, near_target, rpy_deg
+from .limits_tab import LimitsTab
 from .planned import PlannedReach, real_search
+from .plots import build_plots
 from .publisher import Publisher
 from .roles import Roles
 from .scene import Scene, Shown
+from .teaching import TeachingTab
+from .viewport import ViewportFraming
 
 LEGEND = (
-    "**Constraint markers** (spheres on joints and links): "
-    "<span style='color:rgb(60,180,75)'>●</span> inactive · "
-    "<span style='color:rgb(255,170,0)'>●</span> in buffer · "
-    "<span style='color:rgb(220,40,40)'>●</span> at the limit"
+    "Tints on the robot: <span style='color:rgb(255,140,0)'>■</span> in its buffer · "
+    "<span style='color:rgb(230,30,30)'>■</span> at the limit · none: free "
+    "(details: Constraints tab)"
+)
+LEGEND_FULL = (
+    "**On the robot**: a link or joint is tinted by its most active constraint — "
+    "<span style='color:rgb(255,140,0)'>■</span> amber: in its buffer zone · "
+    "<span style='color:rgb(230,30,30)'>■</span> red: at the limit · no tint: free. "
+    "A joint constraint tints the joint's ring and the link it moves; a clearance "
+    "constraint tints both bodies, and the most active clearance pair is drawn as a "
+    "line between its nearest points, labelled with their distance."
 )
 GHOST_OFF = "off"
 
@@ -68,10 +79,6 @@ def slider_range(field: str, step: float) -> tuple[float, float]:
     return (info.lo if info.lo_inclusive else info.lo + step), info.hi
 
 
-def is_degrees(kind: str) -> bool:
-    return kind != "prismatic"
-
-
 class SandboxGui:
     """Builds the scene and panel on ``server``; callbacks send commands to ``loop``."""
 
@@ -95,6 +102,7 @@ class SandboxGui:
         self._gone: set[int] = set()  # clients that left before their connect callback
         self.inbound: Any = None  # the InboundGate, once installed (its counters are shown)
         self.scene = Scene(server, robot, loop.snapshot)
+        self.framing = ViewportFraming()
         self.planned = PlannedReach(loop, real_search(robot, loop.rate, getattr(loop, "h0", None)))
         self.scene.on_ee_edit = lambda: self.planned.cancel("the target was dragged")
         self.scene.wire_gizmos(self.gate, loop, self.shown, self.last_edit)
@@ -126,11 +134,12 @@ class SandboxGui:
 
     def _build_panel(self) -> None:
         gui, robot, snap, on = self.server.gui, self.robot, self.loop.snapshot, self.gate.on
-        gui.configure_theme(control_width="large")
+        gui.configure_theme(control_width="large", dark_mode=True)
         tabs = gui.add_tab_group()
         self.tab_control = tabs.add_tab("Control")
         with self.tab_control:
             self.status = gui.add_markdown("starting…")
+            gui.add_markdown(LEGEND)
             names = solver_names() or (snap.settings.solver,)
             self.algorithm = gui.add_dropdown(
                 "Algorithm", names, initial_value=snap.settings.solver
@@ -167,6 +176,10 @@ class SandboxGui:
                 preset_buttons = gui.add_button_group("Preset", ("Start", "Stop"))
                 on(preset_buttons, self._on_preset, "on_click")
             with gui.add_folder("Obstacle"):
+                self.obstacle_position = gui.add_vector3(
+                    "Centre [m]", tuple(np.round(t.obstacle_center, 4)), step=0.01
+                )
+                on(self.obstacle_position, self._on_obstacle_position)
                 self.obstacle_radius = gui.add_slider(
                     "Radius [m]", 0.05, 1.0, 0.01, float(t.obstacle_radius)
                 )
@@ -177,6 +190,11 @@ class SandboxGui:
                 )
                 on(self.ghost_solver, self._on_ghost)
                 self.ghost_status = gui.add_markdown("Ghost robot: off")
+            with gui.add_folder("View", expand_by_default=False):
+                self.show_grid = gui.add_checkbox("Floor grid (lab aid)", False)
+                self.show_shadows = gui.add_checkbox("Shadows (lab aid)", False)
+                on(self.show_grid, self._on_view)
+                on(self.show_shadows, self._on_view)
             with gui.add_folder("Gains and weights", expand_by_default=False):
                 self.gain_handles: dict[str, Any] = {}
                 for field, label, step in GAIN_SLIDERS:
@@ -191,64 +209,23 @@ class SandboxGui:
                     self.gain_handles[field] = handle
 
         with tabs.add_tab("Limits"):
-            gui.add_markdown(
-                "Narrow or widen each joint's range (bounded by the URDF limits); the "
-                "planner uses the new bounds at the next step."
-            )
-            self.limit_sliders: dict[int, viser.GuiMultiSliderHandle] = {}
-            for i, joint in enumerate(robot.joints):
-                if not joint.bounded:
-                    gui.add_markdown(f"{joint.name}: continuous (no range)")
-                    continue
-                scale = np.rad2deg(1.0) if is_degrees(joint.kind) else 1.0
-                unit = "°" if is_degrees(joint.kind) else "m"
-                lo, hi = float(joint.lower * scale), float(joint.upper * scale)
-                step = 0.5 if is_degrees(joint.kind) else 0.005
-                slider = gui.add_multi_slider(
-                    f"{joint.name} [{unit}]", lo, hi, step, (lo, hi), min_range=step
-                )
-                on(slider, self._limit_callback(i, slider, scale))
-                self.limit_sliders[i] = slider
+            self.limits = LimitsTab(gui, self.gate, self.loop, robot)
+            self.limit_sliders = self.limits.sliders
             self.joint_table = gui.add_markdown("")
 
         with tabs.add_tab("Constraints"):
-            gui.add_markdown(LEGEND)
+            gui.add_markdown(LEGEND_FULL)
             self.plan_phase = gui.add_markdown("planned path: idle")
             self.constraint_list = gui.add_markdown("no active constraint")
 
         with tabs.add_tab("Plots"):
-            self.plots = self._build_plots()
+            self.plots = build_plots(gui)
 
         with tabs.add_tab("Teaching"):
-            self.teaching = gui.add_markdown("waiting for the first step…")
+            self.teaching = TeachingTab(gui, snap.settings.solver, robot.n)
 
         with tabs.add_tab("Loop"):
             self.loop_stats = gui.add_markdown("")
-
-    def _build_plots(self) -> dict[str, viser.GuiUplotHandle]:
-        gui = self.server.gui
-        x = np.zeros(2)
-        specs = {
-            "attitude": ("Base attitude error [deg]", ("main", "ghost")),
-            "ee": ("End-effector error [mm]", ("main", "ghost")),
-            "activation": ("Max activation", ("joint position", "joint speed", "clearance")),
-            "speed": ("‖θ̇‖ [rad/s]", ("main", "ghost")),
-            "momentum": ("Momentum residual ‖h − h0‖", ("main",)),
-        }
-        colors = ("#d62728", "#1f77b4", "#2ca02c")
-        plots = {}
-        for key, (title, labels) in specs.items():
-            series = [{"label": "t [s]"}] + [
-                {"label": label, "stroke": colors[i], "width": 2} for i, label in enumerate(labels)
-            ]
-            plots[key] = gui.add_uplot(
-                data=(x, *[np.zeros(2) for _ in labels]),
-                series=tuple(series),
-                title=title,
-                scales={"x": {"time": False}},
-                aspect=2.0,
-            )
-        return plots
 
     # ------------------------------------------------------------------ callbacks
 
@@ -291,6 +268,7 @@ class SandboxGui:
             self.gate.notify(event, "Rejected", f"unknown action {action!r}")
             return
         if self.gate.command(event, actions[action]) and action == "Reset":
+            self.gate.command(event, self.limits.restore_urdf_ranges)  # as documented
             self.publisher.clear_history()
             self.last_edit.clear()
             self.scene.interrupt_drags()
@@ -312,6 +290,7 @@ class SandboxGui:
                 target[changed] = typed[changed]
             else:
                 target = typed
+            near_target(target, self.loop.snapshot.q[0:3], "the end-effector target")
             self.loop.update_targets(p_world_ee=target)
 
         if self.gate.command(event, send):
@@ -359,6 +338,30 @@ class SandboxGui:
         if not self.gate.command(event, start):
             self.preset.value = PRESET_NAMES[0]
 
+    def _on_view(self, event: viser.GuiEvent) -> None:
+        space = self.scene.space
+        if self.gate.spectator(event):  # the view is everyone's: only a driver changes it
+            self.show_grid.value = space.grid.visible
+            self.show_shadows.value = space.sun.cast_shadow
+            return
+        space.show_grid(self.show_grid.value)
+        space.show_shadows(self.show_shadows.value)
+
+    def _on_obstacle_position(self, event: viser.GuiEvent) -> None:
+        if self.gate.spectator(event):
+            self.shown.forget("obstacle_position")
+            return
+
+        def send() -> None:
+            center = finite_vector(event.target.value, "obstacle centre")
+            near_target(center, self.loop.snapshot.q[0:3], "the obstacle")
+            self.loop.update_targets(obstacle_center=center)
+
+        if self.gate.command(event, send):
+            self.last_edit["obstacle_position"] = time.monotonic()
+        else:
+            self._revert_field("obstacle_position")
+
     def _on_obstacle_radius(self, event: viser.GuiEvent) -> None:
         radius = self.loop.snapshot.targets.obstacle_radius
         if self.gate.spectator(event):
@@ -393,28 +396,6 @@ class SandboxGui:
 
         return callback
 
-    def _limit_callback(
-        self, i: int, slider: viser.GuiMultiSliderHandle, scale: float
-    ) -> Callable[[viser.GuiEvent], None]:
-        def callback(event: viser.GuiEvent) -> None:
-            snap = self.loop.snapshot
-            if self.gate.spectator(event):
-                slider.value = (snap.lower[i] * scale, snap.upper[i] * scale)
-                return
-            lo, hi = (float(v) / scale for v in slider.value)
-            # The slider rounds to its step: clamp into the URDF range before sending
-            # (only a rounding's worth: a client sending far-out values is rejected).
-            step = 1.0 / scale
-            if self.robot.lower[i] - step <= lo < self.robot.lower[i]:
-                lo = float(self.robot.lower[i])
-            if self.robot.upper[i] < hi <= self.robot.upper[i] + step:
-                hi = float(self.robot.upper[i])
-            if not self.gate.command(event, self.loop.set_joint_range, i, lo, hi):
-                slider.value = (snap.lower[i] * scale, snap.upper[i] * scale)
-                self.shown.forget(f"limit:{i}")
-
-        return callback
-
     # ------------------------------------------------------------------ clients
 
     def _on_connect(self, client: viser.ClientHandle) -> None:
@@ -426,6 +407,7 @@ class SandboxGui:
                 self._gone.discard(client.client_id)
                 return
             self.roles.add(client.client_id)
+            self.framing.attach(client)
             with self.tab_control:
                 handle = client.gui.add_markdown(self.roles.describe(client.client_id), order=-1.0)
             self._role_handles[client.client_id] = handle
@@ -438,6 +420,7 @@ class SandboxGui:
                 self._gone.add(client.client_id)  # its connect callback has not run yet
         self.gate.forget_client(client.client_id)
         self.scene.forget_client(client.client_id)
+        self.framing.forget(client.client_id)
         self._refresh_roles()
 
     def _refresh_roles(self) -> None:

@@ -17,17 +17,16 @@ import collections
 import logging
 import threading
 import time
-from typing import TYPE_CHECKING, Any
+from typing import Any, Protocol
 
 import numpy as np
 
 from ..loop.messages import Snapshot
 from ..loop.statistics import LoopStats
 from ..ratelog import ThrottledLog, snippet
+from ..why import ActiveConstraint, Why, closing_rate, explain
 from .gate import rpy_deg
-
-if TYPE_CHECKING:
-    from .panel import SandboxGui
+from .plots import publish_plots
 
 log = logging.getLogger(__name__)
 _failures = ThrottledLog(log, interval=5.0)
@@ -38,10 +37,43 @@ TRAIL_POINTS = 300
 UNITS = {"joint_position": "rad", "joint_velocity": "rad/s", "clearance": "m"}
 
 
-class Publisher:
-    """Refreshes a :class:`~.panel.SandboxGui` (scene and panel) from its loop."""
+class PanelView(Protocol):
+    """What the publisher reads and writes of the panel (:class:`~.panel.SandboxGui`
+    satisfies it); a protocol, so this module does not import the panel's."""
 
-    def __init__(self, gui: SandboxGui, publish_rate: float = 30.0) -> None:
+    server: Any  # viser.ViserServer
+    loop: Any  # the control loop (snapshot, stats)
+    robot: Any  # RobotModel
+    roles: Any  # Roles
+    gate: Any  # ClientGate
+    scene: Any  # Scene
+    shown: Any  # Shown
+    planned: Any  # PlannedReach
+    limits: Any  # LimitsTab
+    inbound: Any  # InboundGate or None
+    last_edit: dict[str, float]
+    plots: dict[str, Any]
+    # markdown handles
+    status: Any
+    plan_status: Any
+    plan_phase: Any
+    constraint_list: Any
+    joint_table: Any
+    ghost_status: Any
+    teaching: Any  # TeachingTab
+    loop_stats: Any
+    # input handles the publisher keeps in step with the loop
+    algorithm: Any
+    ee_position: Any
+    obstacle_position: Any
+    ee_rpy: Any
+    base_rpy: Any
+
+
+class Publisher:
+    """Refreshes a panel (:class:`PanelView`: scene and panel) from its loop."""
+
+    def __init__(self, gui: PanelView, publish_rate: float = 30.0) -> None:
         self.gui = gui
         self.loop = gui.loop
         self.publish_rate = float(publish_rate)
@@ -56,6 +88,7 @@ class Publisher:
         self._thread: threading.Thread | None = None
         self._stop = threading.Event()
         self.errors = 0  # frames that failed (logged once, then counted)
+        self.why: Why | None = None  # why the ee is not at its target (last panel refresh)
 
     # ------------------------------------------------------------------ thread
 
@@ -121,17 +154,13 @@ class Publisher:
             self._publish_panel(snap, now)
 
     def _publish_constraints(self, snap: Snapshot) -> None:
-        levels: dict[str, float] = {}
+        self.gui.scene.color_constraints(snap, self.gui.shown)
         rows = []
         if snap.result is not None:
             c = snap.result.constraints
             for name, kind, margin, h in zip(c.names, c.kinds, c.margin, c.activation, strict=True):
-                token = name.split(" ")[0].split("–")[0]
-                level = 2.0 if (h >= 1.0 or margin <= 0.0) else (1.0 if h > 0.0 else 0.0)
-                levels[token] = max(levels.get(token, 0.0), level)
                 if h > 0.0:
                     rows.append((h, name, kind, margin))
-        self.gui.scene.color_markers(levels, self.gui.shown)
         self.gui.shown.set(
             "constraints", self.gui.constraint_list, "content", constraint_text(rows)
         )
@@ -148,10 +177,10 @@ class Publisher:
             self._history.append(
                 (
                     snap.t,
-                    attitude_deg(result),
-                    attitude_deg(gr),
-                    ee_mm(result),
-                    ee_mm(gr),
+                    attitude_rad(result),
+                    attitude_rad(gr),
+                    1e-3 * ee_mm(result),
+                    1e-3 * ee_mm(gr),
                     *act.values(),
                     float(np.linalg.norm(snap.dtheta)),
                     float(np.linalg.norm(ghost.dtheta)) if ghost is not None else 0.0,
@@ -161,19 +190,15 @@ class Publisher:
         if len(self._history) >= 2:
             # Row copies: viser sends the arrays' buffers, so they must be contiguous.
             h = np.ascontiguousarray(np.array(self._history, dtype=np.float64).T)
-            t, plots = h[0], self.gui.plots
-            plots["attitude"].data = (t, h[1], h[2])
-            plots["ee"].data = (t, h[3], h[4])
-            plots["activation"].data = (t, h[5], h[6], h[7])
-            plots["speed"].data = (t, h[8], h[9])
-            plots["momentum"].data = (t, h[10])
+            publish_plots(self.gui.plots, h, ghost is not None, self.gui.shown)
 
     def _publish_panel(self, snap: Snapshot, now: float) -> None:
         gui, shown = self.gui, self.gui.shown
         stats = self.loop.stats()
         notice_fresh = now - gui.gate.notice_shown_at < NOTICE_SECONDS
         running = getattr(self.loop, "running", True)
-        status = status_text(snap, stats, running, notice_fresh, gui.gate.last_message)
+        self.why = why_of(snap, gui.robot, self._history)
+        status = status_text(snap, stats, running, notice_fresh, gui.gate.last_message, self.why)
         planner_status = getattr(self.loop, "planner_status", None)
         if planner_status is not None:
             status += "\n\n" + planner_status()
@@ -190,21 +215,17 @@ class Publisher:
         recent = {k for k, v in gui.last_edit.items() if now - v < 1.5}
         for key, handle, value in (
             ("ee_position", gui.ee_position, tuple(np.round(t.p_world_ee, 4))),
+            ("obstacle_position", gui.obstacle_position, tuple(np.round(t.obstacle_center, 4))),
             ("ee_rpy", gui.ee_rpy, tuple(np.round(rpy_deg(t.R_world_ee), 2))),
             ("base_rpy", gui.base_rpy, tuple(np.round(rpy_deg(t.R_world_base), 2))),
         ):
             if key not in recent:
                 shown.set(key, handle, "value", value, 1e-3)
-        for key, handle in gui.limit_sliders.items():
-            scale = np.rad2deg(1.0) if gui.robot.joints[key].kind != "prismatic" else 1.0
-            value = (float(snap.lower[key] * scale), float(snap.upper[key] * scale))
-            if abs(handle.value[0] - value[0]) > 0.3 or abs(handle.value[1] - value[1]) > 0.3:
-                shown.set(f"limit:{key}", handle, "value", value, 1e-3)
+        gui.limits.refresh(snap, shown, recent)
         shown.set("algorithm", gui.algorithm, "value", snap.settings.solver)
         shown.set("joint_table", gui.joint_table, "content", joint_text(gui.robot, snap))
         shown.set("ghost", gui.ghost_status, "content", ghost_text(snap))
-        teaching = teaching_text(snap) + "\n\n" + posture_text(gui.planned.posture_active)
-        shown.set("teaching", gui.teaching, "content", teaching)
+        gui.teaching.refresh(snap, shown, posture_text(gui.planned.posture_active))
         clients = len(gui.roles.clients)
         text = loop_text(stats, self.publish_rate, clients)
         if gui.inbound is not None:
@@ -215,6 +236,10 @@ class Publisher:
 # ----------------------------------------------------------------------------- formatting
 
 
+def attitude_rad(result: Any) -> float:
+    return float(np.linalg.norm(result.attitude_error)) if result else 0.0
+
+
 def attitude_deg(result: Any) -> float:
     return float(np.rad2deg(np.linalg.norm(result.attitude_error))) if result else 0.0
 
@@ -223,20 +248,59 @@ def ee_mm(result: Any) -> float:
     return float(1e3 * np.linalg.norm(result.ee_position_error)) if result else 0.0
 
 
+def why_of(snap: Snapshot, robot: Any, history: Any) -> Why | None:
+    """Why the end effector is not at its target (see :mod:`..why`), from the snapshot
+    and the plotted history (``(t, att, att_ghost, ee [m], ...)`` rows)."""
+    result = snap.result
+    if result is None:
+        return None
+    c = result.constraints
+    active = [
+        ActiveConstraint(name, float(h), bool(h >= 1.0 or margin <= 0.0))
+        for name, margin, h in zip(c.names, c.margin, c.activation, strict=True)
+        if h > 0.0
+    ]
+    narrowed = {
+        joint.name
+        for i, joint in enumerate(robot.joints)
+        if snap.lower[i] > robot.lower[i] + 1e-6 or snap.upper[i] < robot.upper[i] - 1e-6
+    }
+    rows = list(history)
+    rate = closing_rate([r[0] for r in rows], [1e3 * r[3] for r in rows]) if rows else None
+    teaching = snap.teaching
+    return explain(
+        ee_mm(result),
+        out_of_reach=bool(result.ee_out_of_reach),
+        active=active,
+        narrowed=narrowed,
+        as_distance=None if teaching is None else float(teaching.as_distance),
+        rate_mm_s=rate,
+        ee_max_speed=float(snap.settings.ee_max_speed),
+        hard_stage=bool(result.hard_stage_engaged),
+        paused=bool(snap.paused),
+    )
+
+
 def status_text(
-    snap: Snapshot, stats: LoopStats, running: bool, notice_fresh: bool, message: str
+    snap: Snapshot,
+    stats: LoopStats,
+    running: bool,
+    notice_fresh: bool,
+    message: str,
+    why: Why | None = None,
 ) -> str:
     result, s = snap.result, snap.settings
     lines = [
-        f"**t = {snap.t:.2f} s** · solver **{s.solver}** · "
+        f"**t = {snap.t:.3f} s** · solver **{s.solver}** · "
         + ("⏸ paused" if snap.paused else "▶ running")
     ]
     if result is not None:
         lines.append(
             f"attitude error {attitude_deg(result):.3f}° · ee error {ee_mm(result):.1f} mm"
         )
-        if result.ee_out_of_reach:
-            lines.append("⚠ **target out of reach**: the arm stretches toward it as far as it can")
+        if why is not None:
+            mark = "" if why.kind in ("closing", "speed_limited") else "⚠ "
+            lines.append(f"{mark}**Why not at the target:** {why.text}")
         if result.hard_stage_engaged:
             lines.append("hard stage engaged (command clipped to the bounds)")
     if not running:
@@ -324,29 +388,3 @@ def posture_text(active: bool) -> str:
 def plan_text(phase: str, planned: Any) -> str:
     """The Constraints tab's planned-path block: what acts and the posture task."""
     return f"**{phase}**\n\n{posture_text(planned.posture_active)}"
-
-
-def teaching_text(snap: Snapshot) -> str:
-    info = snap.teaching
-    if info is None:
-        return "teaching information not available yet"
-
-    def fmt(a: np.ndarray) -> str:
-        return ", ".join(f"{v:.3g}" for v in np.asarray(a))
-
-    near = info.as_distance < 0.1
-    return "\n\n".join(
-        [
-            "**DOF budget**",
-            f"n = {info.n} joints · primary (base attitude) {info.primary_dim} · "
-            f"end effector {info.ee_dim} · remaining redundancy **{info.redundancy}**",
-            "**Singular values**",
-            f"J_b: [{fmt(info.sigma_J_b)}]",
-            f"J_g: [{fmt(info.sigma_J_g)}]",
-            f"J_g P: [{fmt(info.sigma_J_gP)}]",
-            f"**Algorithmic-singularity distance** σ(J_g P)/σ_min(J_g) = {info.as_distance:.3f}"
-            + (" — ⚠ close to an algorithmic singularity" if near else ""),
-            f"**Running law** ({snap.settings.solver})",
-            info.equation,
-        ]
-    )

@@ -21,12 +21,11 @@ from space_teleop.planner.lie import quat_wxyz_from_matrix
 from space_teleop.planner.model import RobotModel
 
 from ..loop.messages import Snapshot
-from .gate import ClientGate, finite_vector, rotation_from_wxyz
+from .gate import ClientGate, finite_vector, near_target, rotation_from_wxyz
+from .overlay import Activity, ConstraintOverlay
+from .space import SpaceDressing
 from .viser_internals import urdf_joint_frames
 
-GREEN = (60, 180, 75)  # inactive
-AMBER = (255, 170, 0)  # in its buffer zone
-RED = (220, 40, 40)  # at (or past) the limit
 CAMERA = {"position": (1.2, -5.6, 3.0), "look_at": (1.9, 0.0, 0.3), "up": (0.0, 0.0, 1.0)}
 
 
@@ -61,6 +60,19 @@ class Shown:
         self._values.pop(key, None)
 
 
+GIZMO_EE = 0.17  # end-effector gizmo size per metre of arm length
+GIZMO_OBSTACLE = 0.13  # obstacle gizmo size per metre of arm length
+
+
+def arm_length(urdf: yourdfpy.URDF) -> float:
+    """[m] sum of the moving joints' offsets: the arm's size, to scale the gizmos by."""
+    total = 0.0
+    for joint in urdf.robot.joints:
+        if joint.type in ("revolute", "continuous", "prismatic") and joint.origin is not None:
+            total += float(np.linalg.norm(np.asarray(joint.origin)[:3, 3]))
+    return max(total, 0.5)
+
+
 def load_urdf(robot: RobotModel) -> yourdfpy.URDF:
     """The robot's URDF with meshes, resolved by the robot's own (safe) mesh resolver."""
 
@@ -68,6 +80,25 @@ def load_urdf(robot: RobotModel) -> yourdfpy.URDF:
         return robot.resolve_mesh(fname)
 
     return yourdfpy.URDF.load(str(robot.urdf_path), filename_handler=handler)
+
+
+def arm_only_urdf(robot: RobotModel) -> yourdfpy.URDF:
+    """The robot's URDF without the satellite body's visuals (the base link and what is
+    fixed to it): the ghost's bus would sit on the real one and flicker (z-fighting)."""
+    urdf = load_urdf(robot)
+    body, grown = {urdf.base_link}, True
+    while grown:
+        fixed = {j.child for j in urdf.robot.joints if j.type == "fixed" and j.parent in body}
+        grown = not fixed <= body
+        body |= fixed
+    for link in urdf.robot.links:
+        if link.name in body:
+            link.visuals = []
+
+    def handler(fname: str) -> str:
+        return robot.resolve_mesh(fname)
+
+    return yourdfpy.URDF(robot=urdf.robot, filename_handler=handler)
 
 
 def base_wxyz(q: np.ndarray) -> np.ndarray:
@@ -88,21 +119,23 @@ class Scene:
         server.initial_camera.look_at = CAMERA["look_at"]
         server.initial_camera.up = CAMERA["up"]
         s.set_up_direction("+z")
-        s.add_grid("/grid", width=8.0, height=8.0, position=(1.0, 0.0, -1.0))
+        self.space = SpaceDressing(server, robot, "/base")
         s.add_frame("/world_axes", axes_length=0.3, axes_radius=0.01)
         self.base_frame = s.add_frame("/base", axes_length=0.5, axes_radius=0.012)
-        self.urdf_vis = ViserUrdf(server, load_urdf(robot), root_node_name="/base")
+        urdf = load_urdf(robot)
+        reach = arm_length(urdf)
+        self.urdf_vis = ViserUrdf(server, urdf, root_node_name="/base")
         self.ghost_frame = s.add_frame("/ghost_base", show_axes=False, visible=False)
         self.ghost_vis = ViserUrdf(
             server,
-            load_urdf(robot),
+            arm_only_urdf(robot),
             root_node_name="/ghost_base",
             mesh_color_override=(0.35, 0.6, 1.0, 0.35),
         )
         t = snap.targets
         self.ee_gizmo = s.add_transform_controls(
             "/targets/ee",
-            scale=0.35,
+            scale=GIZMO_EE * reach,
             position=t.p_world_ee,
             wxyz=quat_wxyz_from_matrix(t.R_world_ee),
             depth_test=False,
@@ -126,31 +159,24 @@ class Scene:
             depth_test=False,
         )
         self.obstacle_gizmo = s.add_transform_controls(
-            "/obstacle", scale=0.3, disable_rotations=True, position=t.obstacle_center
-        )
+            "/obstacle", scale=GIZMO_OBSTACLE * reach, disable_rotations=True,
+            position=t.obstacle_center,
+        )  # fmt: skip
         self.obstacle_sphere = s.add_icosphere(
             "/obstacle/sphere", radius=t.obstacle_radius, color=(200, 60, 200), opacity=0.35
         )
+        # Depth cue: the obstacle's distance from the end effector, on the obstacle.
+        self.obstacle_label = s.add_label(
+            "/obstacle/distance", "", anchor="bottom-center", font_screen_scale=0.7,
+            position=(0.0, 0.0, t.obstacle_radius + 0.05),
+        )  # fmt: skip
         self.trail = s.add_line_segments(
             "/trail", points=np.zeros((1, 2, 3)), colors=(255, 200, 0), thickness=0.008
         )
-        # Constraint markers: one sphere per joint and per arm link, children of the
-        # URDF's link frames so they move with the arm at no publishing cost.
+        # Constraint tints on the arm's links and joints (children of the URDF's frames).
         self.poser = UrdfPoser(self.urdf_vis, robot)
         self.ghost_poser = UrdfPoser(self.ghost_vis, robot)
-        self.joint_markers: dict[str, Any] = {}  # joint name -> sphere
-        self.link_markers: dict[str, Any] = {}  # link name -> sphere
-        for name, (frame_name, child_offset, link) in self.poser.frames.items():
-            self.joint_markers[name] = s.add_icosphere(
-                f"{frame_name}/marker_joint", radius=0.055, color=GREEN, opacity=0.8
-            )
-            self.link_markers[link] = s.add_icosphere(
-                f"{frame_name}/marker_link",
-                radius=0.04,
-                color=GREEN,
-                opacity=0.8,
-                position=0.5 * child_offset,
-            )
+        self.overlay = ConstraintOverlay(server, robot, self.poser.frames, self.poser.axes)
         self.gizmos = {
             "ee": self.ee_gizmo,
             "base": self.base_gizmo,
@@ -191,6 +217,8 @@ class Scene:
 
             def send() -> None:
                 position = finite_vector(gizmo.position, f"{key} gizmo position")
+                if key != "base":
+                    near_target(position, loop.snapshot.q[0:3], f"the {key} position")
                 R = rotation_from_wxyz(gizmo.wxyz)
                 if key == "ee":
                     if self.on_ee_edit is not None:
@@ -252,12 +280,16 @@ class Scene:
         if "obstacle" not in self.dragging:
             shown.set("gizmo:obstacle", self.obstacle_gizmo, "position", t.obstacle_center, 1e-5)
         shown.set("obstacle_r", self.obstacle_sphere, "radius", float(t.obstacle_radius), 1e-4)
+        if snap.result is not None:
+            gap = np.linalg.norm(t.obstacle_center - snap.result.p_world_ee) - t.obstacle_radius
+            text = f"obstacle {gap:.2f} m from the ee"
+            shown.set("obstacle_label", self.obstacle_label, "text", text)
+            top = np.array([0.0, 0.0, float(t.obstacle_radius) + 0.05])
+            shown.set("obstacle_label_z", self.obstacle_label, "position", top, 1e-3)
 
-    def color_markers(self, levels: dict[str, float], shown: Shown) -> None:
-        """Marker colours from activation levels (0 inactive, 1 in buffer, 2 at the limit)."""
-        colors = {0.0: GREEN, 1.0: AMBER, 2.0: RED}
-        for name, handle in (*self.joint_markers.items(), *self.link_markers.items()):
-            shown.set(f"marker:{name}", handle, "color", colors[levels.get(name, 0.0)])
+    def color_constraints(self, snap: Snapshot, shown: Shown) -> dict[str, Activity]:
+        """Tint the links and joints by their most active constraint (see :mod:`.overlay`)."""
+        return self.overlay.update(snap, shown)
 
     def draw_trail(self, points: np.ndarray) -> None:
         """The end effector's recent positions (k, 3) as line segments."""
@@ -291,6 +323,7 @@ class UrdfPoser:
         self.vis = vis
         self.robot = robot
         self.frames: dict[str, tuple[str, np.ndarray, str]] = {}  # joint -> (node, offset, link)
+        self.axes: dict[str, np.ndarray] = {}  # joint -> its axis in its child link's frame
         self._items: list[tuple[Any, int, str, np.ndarray, np.ndarray, np.ndarray, np.ndarray]] = []
         joints, frames, self._urdf_names = urdf_joint_frames(vis)
         by_name = {j.name: (j, f) for j, f in zip(joints, frames, strict=False)}
@@ -312,6 +345,7 @@ class UrdfPoser:
                 else np.zeros(3)
             )
             self.frames[name] = (frame.name, offset, joint.child)
+            self.axes[name] = axis
         # Once through update_cfg: the fixed joints' frames (an arm's mount on its bus, a
         # hand on its flange) are placed there only; the fast path moves the actuated ones.
         if self._urdf_names:
