@@ -88,3 +88,43 @@ def test_plan_reach_reconfigures_then_reaches(served: str) -> None:
             page.get_by_text("Posture task: off").first.wait_for(timeout=5_000)
         finally:
             browser.close()
+
+
+def test_escape_stalls_plans_by_itself(served: str) -> None:
+    """With *Escape stalls* on, the goal typed (paused, so that it arrives whole) and the
+    loop resumed: the law stops 6.7 mm short (checked headless in tests/test_escape.py),
+    the escape notices the stall and runs a planned reach by itself, ending within 5 mm."""
+    goal = GOAL
+    with playwright_sync.sync_playwright() as pw:
+        browser = pw.chromium.launch(executable_path=CHROMIUM, args=CHROMIUM_ARGS)
+        try:
+            page = browser.new_page(viewport={"width": 800, "height": 700})
+            page.goto(served)
+            page.get_by_text("Role: driver").wait_for(timeout=30_000)
+            page.get_by_role("button", name="Reset").click()  # home, whatever ran before
+            time.sleep(1.0)
+            page.get_by_label("Escape stalls").check()
+            page.get_by_text("Escape stalls: watching for stalls").first.wait_for(timeout=10_000)
+            page.get_by_role("button", name="Pause").click()  # the whole target at once
+            page.get_by_text("⏸ paused").first.wait_for(timeout=10_000)
+            label = page.locator("label", has_text="Position [m]").first.get_attribute("for")
+            row = page.locator(f"[id='{label}']")
+            row = row.locator("xpath=ancestor::div[contains(@class,'mantine-Flex-root')][1]")
+            for k in range(3):
+                field = row.locator("input").nth(k)
+                field.fill(f"{goal[k]:.4f}")
+                field.press("Enter")
+            row.locator("input").nth(2).press("Tab")
+            time.sleep(1.0)  # the typed target reaches the (paused) loop
+            page.get_by_role("button", name="Resume").click()  # the law alone, from home
+            t0 = time.monotonic()
+            page.get_by_text("planning a reconfiguration").first.wait_for(timeout=40_000)
+            print(f"stall noticed {time.monotonic() - t0:.1f} s", flush=True)
+            page.get_by_text("plan found: reconfigure").first.wait_for(timeout=20_000)
+            page.get_by_text("planned path: reaching").first.wait_for(timeout=15_000)
+            page.get_by_text("plan done").first.wait_for(timeout=20_000)
+            print(f"plan done {time.monotonic() - t0:.1f} s", flush=True)
+            error = ee_error_mm(page)
+            assert error < 5.0, f"ee error {error} mm after the escape"
+        finally:
+            browser.close()

@@ -23,6 +23,7 @@ from space_teleop.planner.types import setting_fields
 from ..errors import AppError
 from ..loop.presets import PRESET_NAMES, check_preset
 from ..loop.validation import solver_names
+from .escape import StallEscape
 from .gate import ClientGate, finite_vector, matrix_from_rpy_deg, near_target, rpy_deg
 from .limits_tab import LimitsTab
 from .planned import PlannedReach, real_search
@@ -104,6 +105,7 @@ class SandboxGui:
         self.scene = Scene(server, robot, loop.snapshot)
         self.framing = ViewportFraming()
         self.planned = PlannedReach(loop, real_search(robot, loop.rate, getattr(loop, "h0", None)))
+        self.escape = StallEscape(self.planned)  # plans when the law stalls ("Escape stalls")
         self.scene.on_ee_edit = lambda: self.planned.cancel("the target was dragged")
         self.scene.wire_gizmos(self.gate, loop, self.shown, self.last_edit)
         self._build_panel()
@@ -166,6 +168,13 @@ class SandboxGui:
                 self.plan_button = gui.add_button_group("Planned path", ("Plan reach",))
                 on(self.plan_button, self._on_plan_reach, "on_click")
                 self.plan_status = gui.add_markdown("Plan reach: idle")
+                self.escape_box = gui.add_checkbox(
+                    "Escape stalls",
+                    False,
+                    hint="Plan a reconfiguration inside the reaction null space when the arm "
+                    "stops more than 5 mm short of a fixed target (once per target)",
+                )
+                on(self.escape_box, self._on_escape)
             with gui.add_folder("Base attitude target"):
                 self.base_rpy = gui.add_vector3(
                     "Attitude rpy [°]", tuple(np.round(rpy_deg(t.R_world_base), 2)), step=1.0
@@ -251,6 +260,12 @@ class SandboxGui:
             self.gate.notify(event, "Rejected", f"unknown action {event.target.value!r}")
             return
         self.gate.command(event, self.planned.request)
+
+    def _on_escape(self, event: viser.GuiEvent) -> None:
+        if self.gate.spectator(event):
+            self.escape_box.value = self.escape.enabled
+            return
+        self.gate.command(event, self.escape.set_enabled, bool(self.escape_box.value))
 
     def _on_run_button(self, event: viser.GuiEvent) -> None:
         if self.gate.spectator(event):

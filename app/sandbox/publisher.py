@@ -21,6 +21,7 @@ from typing import Any, Protocol
 
 import numpy as np
 
+from ..errors import AppError
 from ..loop.messages import Snapshot
 from ..loop.statistics import LoopStats
 from ..ratelog import ThrottledLog, snippet
@@ -49,6 +50,7 @@ class PanelView(Protocol):
     scene: Any  # Scene
     shown: Any  # Shown
     planned: Any  # PlannedReach
+    escape: Any  # StallEscape
     limits: Any  # LimitsTab
     inbound: Any  # InboundGate or None
     last_edit: dict[str, float]
@@ -138,6 +140,7 @@ class Publisher:
             self._trail.clear()
             self._history.clear()
         gui.planned.tick(snap)  # a running plan's next command (cheap, never blocks)
+        self._watch_stall(snap)
         with gui.server.atomic():
             gui.scene.update(snap, gui.shown)
         if snap.result is not None:
@@ -164,6 +167,18 @@ class Publisher:
         self.gui.shown.set(
             "constraints", self.gui.constraint_list, "content", constraint_text(rows)
         )
+
+    def _watch_stall(self, snap: Snapshot) -> None:
+        """Let the stall escape see this frame (it may request a planned reach)."""
+        result = snap.result
+        error = None if result is None else float(np.linalg.norm(result.ee_position_error))
+        reach = result is not None and bool(result.ee_out_of_reach)
+        try:
+            self.gui.escape.tick(
+                snap.t, snap.targets.p_world_ee, error, paused=bool(snap.paused), out_of_reach=reach
+            )
+        except AppError as exc:  # a search started from the panel meanwhile
+            self.gui.escape.status = f"not started: {exc}"
 
     def _publish_plots(self, snap: Snapshot) -> None:
         result, ghost = snap.result, snap.ghost
@@ -207,8 +222,11 @@ class Publisher:
             status += "\n\n" + phase
         shown.set("status", gui.status, "content", status)
         plan_message = gui.planned.message or "idle"
+        if gui.escape.enabled:
+            plan_message += f"\n\nEscape stalls: {gui.escape.status}"
         shown.set("plan_status", gui.plan_status, "content", f"Plan reach: {plan_message}")
-        shown.set("plan_phase", gui.plan_phase, "content", plan_text(phase, gui.planned))
+        plan_block = plan_text(phase, gui.planned, gui.escape)
+        shown.set("plan_phase", gui.plan_phase, "content", plan_block)
 
         # Numeric target fields follow the targets unless the user just typed in them.
         t = snap.targets
@@ -385,6 +403,10 @@ def posture_text(active: bool) -> str:
     return "Posture task: off"
 
 
-def plan_text(phase: str, planned: Any) -> str:
-    """The Constraints tab's planned-path block: what acts and the posture task."""
-    return f"**{phase}**\n\n{posture_text(planned.posture_active)}"
+def plan_text(phase: str, planned: Any, escape: Any = None) -> str:
+    """The Constraints tab's planned-path block: what acts, the posture task and the
+    stall escape (when it is on)."""
+    text = f"**{phase}**\n\n{posture_text(planned.posture_active)}"
+    if escape is not None and escape.enabled:
+        text += f"\n\nstall escape: {escape.status}"
+    return text
