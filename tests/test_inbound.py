@@ -308,10 +308,11 @@ def test_flood_costs_the_sender_not_the_loop_or_the_watchers(space_robot, caplog
                 wait_until(lambda: sb.loop.snapshot.paused, 1.0, what="Pause within 1 s")
                 paused_after = time.monotonic() - t_end
             # The flooder's own backlog (it shares this process's GIL with the server)
-            # may take a moment longer; its latest target is never lost.
+            # may take a while longer on a loaded machine (once > 10 s in a full suite
+            # run); what is asserted is that its latest target is never lost.
             wait_until(
                 lambda: np.allclose(sb.loop.snapshot.targets.p_world_ee, last, atol=1e-9),
-                timeout=10.0,
+                timeout=30.0,
                 what="the flood's last target applied",
             )
         assert paused_after < 1.0
