@@ -78,8 +78,10 @@ def _link_name(geometry_name: str) -> str:
 
 
 def convex_hull(mesh: coal.BVHModelBase) -> coal.ConvexBase:
-    """The convex hull of a mesh's vertices (coal's qhull), in the mesh's frame."""
-    mesh.buildConvexHull(False, "Qt")
+    """The convex hull of a mesh's vertices (coal's qhull), in the mesh's frame; built once
+    per mesh (the mesh keeps it: every planner of the robot shares it)."""
+    if mesh.convex is None:
+        mesh.buildConvexHull(False, "Qt")
     return mesh.convex
 
 

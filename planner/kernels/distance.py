@@ -295,15 +295,14 @@ def clearance_distances(
                     acc += R_w[j, a, c] * shape_R[g, c, b]
                 rotations[g, a, b] = acc
     tmp = np.empty(9)
+    obstacle_size = np.array([obstacle_radius, 0.0, 0.0])  # sized by the targets
     for k in range(m):
         g1, g2 = pair_first[k], pair_second[k]
         k1 = SHAPE_SPHERE if g1 == obstacle else shape_kind[g1]
         k2 = SHAPE_SPHERE if g2 == obstacle else shape_kind[g2]
         if k2 == SHAPE_SPHERE and k1 <= SHAPE_CAPSULE:  # sphere second: shape → sphere
             r2 = obstacle_radius if g2 == obstacle else shape_size[g2, 0]
-            size1 = shape_size[g1]
-            if g1 == obstacle:
-                size1 = np.array([obstacle_radius, 0.0, 0.0])
+            size1 = obstacle_size if g1 == obstacle else shape_size[g1]
             distance[k] = sphere_distance(
                 centers[g2], r2, centers[g1], rotations[g1], k1, size1, witness[k]
             )
@@ -337,11 +336,9 @@ def clearance_distances(
             distance[k] = _segment_point(ca, rotations[a], hl, centers[b]) - ra - rb
         if distance[k] < threshold:
             if use_gjk and shape_kind[g1] != SHAPE_OTHER and shape_kind[g2] != SHAPE_OTHER:
-                size1, size2 = shape_size[g1], shape_size[g2]
-                if g1 == obstacle:  # sized by the targets (a hull's pair with it lands here)
-                    size1 = np.array([obstacle_radius, 0.0, 0.0])
-                if g2 == obstacle:
-                    size2 = np.array([obstacle_radius, 0.0, 0.0])
+                # (a hull's pair with the obstacle lands here)
+                size1 = obstacle_size if g1 == obstacle else shape_size[g1]
+                size2 = obstacle_size if g2 == obstacle else shape_size[g2]
                 h1, h2 = t.hull_start, t.hull_points
                 ok, d = gjk_distance(
                     k1, size1, centers[g1], rotations[g1], h2[h1[g1] : h1[g1 + 1]],

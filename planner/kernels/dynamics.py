@@ -320,19 +320,25 @@ def centroidal_map_into(q, t, A, W) -> None:
 def rkmk4_step(q, dtheta, dt, h0, t):
     """RKMK4 step of the free-floating state under a held joint velocity (see Simulator)."""
     nj, nv = t.support.shape
+    W = workspace(nj, nv)
     A0 = np.empty((6, nv))
-    centroidal_map_into(q, t, A0, workspace(nj, nv))
-    return rkmk4_step_from(q, A0, dtheta, dt, h0, t)
+    centroidal_map_into(q, t, A0, W)
+    return _rkmk4(q, A0, dtheta, dt, h0, t, W)
 
 
 @kernel
 def rkmk4_step_from(q, A0, dtheta, dt, h0, t):
     """:func:`rkmk4_step` given ``A0``, the centroidal map at ``q`` (the planner's step
     has just computed it: the first stage reuses it)."""
-    kind, idx_q, idx_v = t.kind, t.idx_q, t.idx_v
     nj, nv = t.support.shape
+    return _rkmk4(q, A0, dtheta, dt, h0, t, workspace(nj, nv))
+
+
+@kernel
+def _rkmk4(q, A0, dtheta, dt, h0, t, W):
+    kind, idx_q, idx_v = t.kind, t.idx_q, t.idx_v
+    nv = t.support.shape[1]
     n = nv - 6
-    W = workspace(nj, nv)
     M = W[5]
     ks = np.zeros((4, nv))
     u = np.zeros(nv)
