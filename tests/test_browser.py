@@ -143,12 +143,7 @@ def test_numeric_target_entry_moves_the_arm(sandbox: Sandbox, page) -> None:
     start_target = snap.targets.p_world_ee.copy()
     start_q = snap.q.copy()
     new_z = round(float(start_target[2]) - 0.08, 4)
-    first = input_by_label(page, "Position [m]")
-    z_input = first.locator("xpath=ancestor::div[contains(@class,'mantine-Flex-root')][1]")
-    z_input = z_input.locator("input").nth(2)
-    z_input.fill(f"{new_z}")
-    z_input.press("Enter")
-    z_input.press("Tab")
+    _type(_vector_inputs(page, "Position [m]").nth(2), f"{new_z}")
     wait_for(
         lambda: abs(sandbox.loop.snapshot.targets.p_world_ee[2] - new_z) < 1e-6,
         5.0,
@@ -368,15 +363,20 @@ def _vector_inputs(page, label: str):
     )
 
 
+def _type(field, text: str) -> None:
+    """Type ``text`` into a number field and leave it, as a person does (Enter, Tab)."""
+    field.fill(text)
+    field.press("Enter")
+    field.press("Tab")
+
+
 def test_limits_typed_exactly_restored_and_reset(sandbox: Sandbox, page) -> None:
     """Typing 115° gives 115° (the slider's drag gave 102°); the slider's label shows the
     angle; "Restore URDF range" and Reset bring the URDF range back."""
     robot, loop = sandbox.robot, sandbox.loop
     open_tab(page, "Limits")
     upper = _vector_inputs(page, "joint1 lower, upper").nth(1)
-    upper.fill("115")
-    upper.press("Enter")
-    upper.press("Tab")
+    _type(upper, "115")
     wait_for(lambda: abs(np.rad2deg(loop.snapshot.upper[0]) - 115.0) < 1e-6, 5.0, "upper = 115°")
     theta1 = np.rad2deg(robot.theta(loop.snapshot.q)[0])
     page.locator("label", has_text="joint1 [°] · now").first.wait_for(timeout=5_000)
@@ -397,9 +397,7 @@ def test_malformed_limit_is_refused_with_a_message(sandbox: Sandbox, page) -> No
     robot, loop = sandbox.robot, sandbox.loop
     open_tab(page, "Limits")
     upper = _vector_inputs(page, "joint2 lower, upper").nth(1)
-    upper.fill("500")
-    upper.press("Enter")
-    upper.press("Tab")
+    _type(upper, "500")
     page.get_by_text("outside the URDF limits").first.wait_for(timeout=10_000)
     assert loop.snapshot.upper[1] == robot.upper[1]
     hi = np.rad2deg(robot.upper[1])
@@ -412,9 +410,7 @@ def test_far_target_is_refused_with_a_message(sandbox: Sandbox, page) -> None:
     open_tab(page, "Control")
     before = loop.snapshot.targets.p_world_ee.copy()
     x_input = _vector_inputs(page, "Position [m]").nth(0)
-    x_input.fill("1000")
-    x_input.press("Enter")
-    x_input.press("Tab")
+    _type(x_input, "1000")
     page.get_by_text("targets farther than 10 m are refused").first.wait_for(timeout=10_000)
     time.sleep(0.3)
     assert np.array_equal(loop.snapshot.targets.p_world_ee, before)

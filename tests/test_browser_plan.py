@@ -40,6 +40,19 @@ def ee_error_mm(page) -> float:
     return float(match.group(1))
 
 
+def type_target(page, goal: np.ndarray):
+    """Type the end-effector target into the Control tab's three fields; their row."""
+    label = page.locator("label", has_text="Position [m]").first.get_attribute("for")
+    row = page.locator(f"[id='{label}']")
+    row = row.locator("xpath=ancestor::div[contains(@class,'mantine-Flex-root')][1]")
+    for k in range(3):
+        field = row.locator("input").nth(k)
+        field.fill(f"{goal[k]:.4f}")
+        field.press("Enter")
+    row.locator("input").nth(2).press("Tab")
+    return row
+
+
 def test_plan_reach_reconfigures_then_reaches(served: str) -> None:
     goal = GOAL
     with playwright_sync.sync_playwright() as pw:
@@ -52,14 +65,7 @@ def test_plan_reach_reconfigures_then_reaches(served: str) -> None:
             page.get_by_role("button", name="Pause").click()  # the whole target at once
             page.get_by_text("⏸ paused").first.wait_for(timeout=10_000)
             print(f"paused {time.monotonic() - t0:.1f} s", flush=True)
-            label = page.locator("label", has_text="Position [m]").first.get_attribute("for")
-            row = page.locator(f"[id='{label}']")
-            row = row.locator("xpath=ancestor::div[contains(@class,'mantine-Flex-root')][1]")
-            for k in range(3):
-                field = row.locator("input").nth(k)
-                field.fill(f"{goal[k]:.4f}")
-                field.press("Enter")
-            row.locator("input").nth(2).press("Tab")
+            row = type_target(page, goal)
             print(f"typed {time.monotonic() - t0:.1f} s", flush=True)
             time.sleep(1.0)  # the typed target reaches the (paused) loop
             page.get_by_role("button", name="Plan reach").click()
@@ -107,14 +113,7 @@ def test_escape_stalls_plans_by_itself(served: str) -> None:
             page.get_by_text("Escape stalls: watching for stalls").first.wait_for(timeout=10_000)
             page.get_by_role("button", name="Pause").click()  # the whole target at once
             page.get_by_text("⏸ paused").first.wait_for(timeout=10_000)
-            label = page.locator("label", has_text="Position [m]").first.get_attribute("for")
-            row = page.locator(f"[id='{label}']")
-            row = row.locator("xpath=ancestor::div[contains(@class,'mantine-Flex-root')][1]")
-            for k in range(3):
-                field = row.locator("input").nth(k)
-                field.fill(f"{goal[k]:.4f}")
-                field.press("Enter")
-            row.locator("input").nth(2).press("Tab")
+            type_target(page, goal)
             time.sleep(1.0)  # the typed target reaches the (paused) loop
             page.get_by_role("button", name="Resume").click()  # the law alone, from home
             t0 = time.monotonic()

@@ -293,6 +293,33 @@ def _random_shape(rng: np.random.Generator):
     return kind, size, coal.Capsule(size[0], 2 * size[1])
 
 
+def _gjk_against_coal(A, B, pose_A, pose_B, request, guess, normal: bool = True):
+    """The compiled GJK of shapes ``A``, ``B`` (kind, size, coal geometry, hull points) at
+    poses ``(R, c)`` against coal: the distance (None when GJK refused the pair: then
+    coal must find them touching or overlapping), asserted to 5e-10 m, the witnesses
+    (and the normal) to 1e-4."""
+    import coal
+
+    from space_teleop.planner.kernels.gjk import gjk_distance
+
+    (ka, sa, ga, pa), (kb, sb, gb, pb), (RA, cA), (RB, cB) = A, B, pose_A, pose_B
+    out = np.zeros(9)
+    ok, d = gjk_distance(ka, sa, cA, RA, pa, kb, sb, cB, RB, pb, 1e-10, out, guess)
+    result = coal.DistanceResult()
+    d_ref = coal.distance(
+        ga, coal.Transform3s(RA, cA), gb, coal.Transform3s(RB, cB), request, result
+    )
+    if not ok:
+        assert d_ref < 1e-6  # only touching or overlapping pairs are refused
+        return None
+    assert d == pytest.approx(d_ref, abs=5e-10)
+    np.testing.assert_allclose(out[0:3], result.getNearestPoint1(), atol=1e-4)
+    np.testing.assert_allclose(out[3:6], result.getNearestPoint2(), atol=1e-4)
+    if normal:
+        np.testing.assert_allclose(out[6:9], result.normal, atol=1e-4)
+    return d
+
+
 def test_gjk_matches_coal():
     """3 000 seeded random pairs of spheres, boxes, cylinders and capsules.
 
@@ -314,23 +341,14 @@ def test_gjk_matches_coal():
         RA, RB = _rotation(rng), _rotation(rng)
         cA = rng.normal(scale=0.2, size=3)
         cB = cA + rng.normal(scale=0.8, size=3)
-        out, guess = np.zeros(9), np.zeros(3)
-        ok, d = gjk_distance(
-            ka, sa, cA, RA, NO_POINTS, kb, sb, cB, RB, NO_POINTS, 1e-10, out, guess
+        guess = np.zeros(3)
+        d = _gjk_against_coal(
+            (ka, sa, ga, NO_POINTS), (kb, sb, gb, NO_POINTS), (RA, cA), (RB, cB), request, guess
         )
-        result = coal.DistanceResult()
-        d_ref = coal.distance(
-            ga, coal.Transform3s(RA, cA), gb, coal.Transform3s(RB, cB), request, result
-        )
-        if not ok:
-            assert d_ref < 1e-6  # only touching or overlapping pairs are refused
+        if d is None:
             refused += 1
             continue
         separated += 1
-        assert d == pytest.approx(d_ref, abs=5e-10)
-        np.testing.assert_allclose(out[0:3], result.getNearestPoint1(), atol=1e-4)
-        np.testing.assert_allclose(out[3:6], result.getNearestPoint2(), atol=1e-4)
-        np.testing.assert_allclose(out[6:9], result.normal, atol=1e-4)
         ok2, d2 = gjk_distance(
             ka, sa, cA, RA, NO_POINTS, kb, sb, cB, RB, NO_POINTS, 1e-10, np.zeros(9), guess
         )
@@ -346,7 +364,7 @@ def test_gjk_on_mesh_hulls_matches_coal(panda_on_bus):
     import coal
 
     from space_teleop.planner.constraints.clearance import convex_hull
-    from space_teleop.planner.kernels.gjk import SHAPE_HULL, gjk_distance
+    from space_teleop.planner.kernels.gjk import SHAPE_HULL
 
     meshes = [
         o.geometry for o in panda_on_bus.collision_model.geometryObjects
@@ -369,22 +387,14 @@ def test_gjk_on_mesh_hulls_matches_coal(panda_on_bus):
         RA, RB = _rotation(rng), _rotation(rng)
         cA = rng.normal(scale=0.1, size=3)
         cB = cA + rng.normal(scale=0.25, size=3)
-        out = np.zeros(9)
-        ok, d = gjk_distance(
-            SHAPE_HULL, np.zeros(3), cA, RA, points[i], kb, sb, cB, RB, pb, 1e-10, out, np.zeros(3)
+        hull = (SHAPE_HULL, np.zeros(3), hulls[i], points[i])
+        d = _gjk_against_coal(
+            hull, (kb, sb, gb, pb), (RA, cA), (RB, cB), request, np.zeros(3), normal=False
         )
-        result = coal.DistanceResult()
-        d_ref = coal.distance(
-            hulls[i], coal.Transform3s(RA, cA), gb, coal.Transform3s(RB, cB), request, result
-        )
-        if not ok:
-            assert d_ref < 1e-6
+        if d is None:
             refused += 1
-            continue
-        separated += 1
-        assert d == pytest.approx(d_ref, abs=5e-10)
-        np.testing.assert_allclose(out[0:3], result.getNearestPoint1(), atol=1e-4)
-        np.testing.assert_allclose(out[3:6], result.getNearestPoint2(), atol=1e-4)
+        else:
+            separated += 1
     assert separated > 700 and refused > 50
 
 
