@@ -182,14 +182,22 @@ def test_serve_arm_panda(tmp_path):
         assert response.status == 200 and b"<html" in response.read().lower()
 
 
+def _changed_pixels(png_a: bytes, png_b: bytes, threshold: int = 40) -> int:
+    """Pixels of two screenshots whose largest channel difference exceeds ``threshold``."""
+    import io
+
+    from PIL import Image, ImageChops
+
+    a = Image.open(io.BytesIO(png_a)).convert("RGB")
+    b = Image.open(io.BytesIO(png_b)).convert("RGB")
+    return int((np.asarray(ImageChops.difference(a, b)).max(axis=2) > threshold).sum())
+
+
 def test_browser_renders_the_panda(panda_on_bus):
     """The sandbox with the mounted Panda in headless Chromium: hiding the arm's own meshes
     (not the bus's) changes thousands of pixels: the Panda is drawn. The view is README's
     Panda screenshot."""
-    import io
-
     import playwright.sync_api as playwright_sync
-    from PIL import Image, ImageChops
     from test_browser import SCREENSHOT, open_tab, wait_for
 
     from space_teleop.app.bench.browser import CHROMIUM, CHROMIUM_ARGS
@@ -216,16 +224,19 @@ def test_browser_renders_the_panda(panda_on_bus):
                 # the pinned minor); the arm's are below its links, named panda_*.
                 arm = [m for m in sandbox.gui.scene.urdf_vis._meshes if "/panda_" in m.name]
                 assert len(arm) >= 10
-                time.sleep(4.0)  # the arm's meshes (~300 k vertices) reach the renderer
-                with_robot = page.screenshot()
-                for mesh in arm:
-                    mesh.visible = False
-                time.sleep(1.5)
-                without_robot = page.screenshot()
+                # The arm's meshes (~300 k vertices) reach the renderer in seconds, more on
+                # a loaded machine: show, shoot, hide, shoot until the two differ (60 s).
+                deadline, changed = time.monotonic() + 60.0, 0
+                while changed <= 3000 and time.monotonic() < deadline:
+                    for mesh in arm:
+                        mesh.visible = True
+                    time.sleep(2.0)
+                    with_robot = page.screenshot()
+                    for mesh in arm:
+                        mesh.visible = False
+                    time.sleep(1.5)
+                    changed = _changed_pixels(with_robot, page.screenshot())
             finally:
                 browser.close()
     (SCREENSHOT.parent / "screenshot-panda.png").write_bytes(with_robot)
-    a = Image.open(io.BytesIO(with_robot)).convert("RGB")
-    b = Image.open(io.BytesIO(without_robot)).convert("RGB")
-    changed = int((np.asarray(ImageChops.difference(a, b)).max(axis=2) > 40).sum())
     assert changed > 3000, f"only {changed} pixels changed when the Panda arm was hidden"

@@ -264,7 +264,18 @@ def test_the_operator_cancels_a_running_plan(sandbox, how: str) -> None:
         assert pr.message.startswith("plan cancelled")
 
 
-def test_a_second_click_while_searching_is_refused_with_a_notification(sandbox) -> None:
+@pytest.fixture
+def own_sandbox(space_robot):
+    """A sandbox of its own: no callback left over from another test's drag or click
+    (viser runs them in a thread pool) can cancel this test's search."""
+    from fake_planner import in_process_sandbox
+
+    sb = in_process_sandbox(space_robot)
+    yield sb
+    sb.stop()
+
+
+def test_a_second_click_while_searching_is_refused_with_a_notification(own_sandbox) -> None:
     from viser import _messages
     from ws_client import WsClient, wait_until
 
@@ -272,14 +283,14 @@ def test_a_second_click_while_searching_is_refused_with_a_notification(sandbox) 
 
     def search(*args):
         started.set()
-        release.wait(10.0)
+        release.wait(60.0)  # held until the refusal is seen
         return found(None, error=1e-3, alone=1e-3)
 
-    pr = _plan_in(sandbox, search)
-    with WsClient(sandbox.port) as ws:
-        wait_until(lambda: sandbox.roles.clients, what="the client")
-        client_id = max(sandbox.roles.clients)
-        uuid = _button(sandbox, "Planned path")._impl.uuid
+    pr = _plan_in(own_sandbox, search)
+    with WsClient(own_sandbox.port) as ws:
+        wait_until(lambda: own_sandbox.roles.clients, what="the client")
+        client_id = max(own_sandbox.roles.clients)
+        uuid = _button(own_sandbox, "Planned path")._impl.uuid
         ws.send(_messages.GuiUpdateMessage(uuid, {"value": "Plan reach"}))
         assert started.wait(10.0)
         ws.send(_messages.GuiUpdateMessage(uuid, {"value": "Plan reach"}))
@@ -287,10 +298,14 @@ def test_a_second_click_while_searching_is_refused_with_a_notification(sandbox) 
             wait_until(
                 lambda: any(
                     cid == client_id and "already running" in body
-                    for cid, _, body in sandbox.gui.notifications
+                    for cid, _, body in own_sandbox.gui.notifications
                 ),
+                timeout=20.0,
                 what="the refusal",
             )
+        except AssertionError as exc:
+            notes = list(own_sandbox.gui.notifications)[-3:]
+            raise AssertionError(f"{exc}; phase {pr.phase}, {pr.message!r}, {notes}") from None
         finally:
             release.set()
         assert pr.thread is not None
