@@ -55,3 +55,21 @@ def test_readme_table_is_the_generated_one(tmp_path: Path):
     assert "| old |" not in text and text.startswith("intro\n") and text.endswith("rest\n")
     assert overview_table((out / "comparison.md").read_text()) in text
     assert "| reach-return | " in text
+
+
+def test_hybrid_tracks_at_least_as_well_as_rns_strict(tmp_path: Path):
+    """The issue's bar at 1 kHz on the full scenarios: `hybrid`'s RMS end-effector error
+    ≤ `rns-strict`'s on reach-return, circle, joint-limits and clearance-wander. Where no
+    constraint acts the two laws agree to ~1e-9 relative (different formulas, rounding
+    over 12 000 steps), so ≤ is checked with 1e-6 relative slack; the floor damping
+    without refinement was 5 % behind (12.3 vs 11.7 µm on reach-return)."""
+    out = tmp_path / "cmp"
+    scenarios = "reach-return,circle,joint-limits,clearance-wander"
+    args = ["compare", "--scenarios", scenarios, "--algorithms", "hybrid,rns-strict"]
+    assert main([*args, "--out", str(out)]) == 0
+    results = json.loads((out / "comparison.json").read_text())["results"]
+    for scenario, by_solver in results.items():
+        hybrid = by_solver["hybrid"]["ee_pos_err_mm"]["rms"]
+        strict = by_solver["rns-strict"]["ee_pos_err_mm"]["rms"]
+        assert hybrid <= strict * (1 + 1e-6), (scenario, hybrid, strict)
+        assert by_solver["hybrid"]["joint_limit_violations"]["count"] == 0

@@ -122,7 +122,8 @@ def accumulate(H, g, J, r, w) -> None:
 
 @kernel
 def solve_normal(H, g, lambda2):
-    """``(H + λ² I)⁻¹ g`` by Cholesky (NaN when not positive definite: the step reports it)."""
+    """``(H + λ² I)⁻¹ g`` by Cholesky (NaN when not positive definite: the step reports it);
+    ``H`` is left as ``H + λ² I``."""
     n = H.shape[0]
     for a in range(n):
         H[a, a] += lambda2

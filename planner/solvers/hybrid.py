@@ -9,7 +9,8 @@
                     + μ ‖(I − P) θ̇‖² + λ² ‖θ̇‖²
 
    ``μ`` (the reaction penalty) and the damping ``λ`` are ours, see
-   :func:`secondary_weights`.
+   :func:`secondary_weights`; so is one refinement step that takes the constant floor
+   ``λ_min`` back out of the solution, see :func:`refine_floor`.
 3. ``θ̇ = θ̇_1 + P θ̇_2`` [paper].
 
 Since ``J_b P = 0`` the attitude rate is ``J_b θ̇_1`` whatever ``θ̇_2`` and the ``h_i``;
@@ -21,7 +22,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..kernels import kernel
-from ..kernels.linalg import matvec
+from ..kernels.linalg import cholesky_solve, matvec
 from .common import (
     Problem,
     accumulate,
@@ -58,6 +59,26 @@ def secondary_weights(problem: Problem, s) -> tuple[float, float]:
 
 
 @kernel
+def refine_floor(M, x, floor):
+    """``x + M⁻¹ (λ_min² x)``: one refinement step of ``M x = g`` toward ``M − λ_min² I``
+    [ours].
+
+    ``M = H + λ² I`` with ``λ² = λ_min² + λ²_var``; the floor ``λ_min`` only keeps ``M``
+    positive definite where ``H`` is rank deficient (the self-motion that no row sees),
+    yet it biases every direction by ``λ_min²/(e + λ²)`` (``e`` an eigenvalue of ``H``):
+    a lag of the tracking behind the undamped laws. The step cuts that bias to its square
+    and leaves the variable damping (near a singularity) as it is. ``x`` has no
+    component along ``H``'s null space (``g`` has none), nor has the correction; the
+    gain along an eigenvector grows at most from ``1/(e + λ²)`` to ``2/(e + λ²)``, so the
+    secondary's gain stays bounded by ``1/λ`` (not ``1/(2λ)``).
+    """
+    if not floor > 0.0 or not np.isfinite(x).all():
+        return x
+    dx, ok = cholesky_solve(M, floor * x)
+    return x + dx if ok else x
+
+
+@kernel
 def solve_compensated(problem: Problem, s, compensate: bool) -> np.ndarray:
     ff, ee, c = problem.ff, problem.ee, problem.constraints
     n = ff.P.shape[0]
@@ -72,7 +93,7 @@ def solve_compensated(problem: Problem, s, compensate: bool) -> np.ndarray:
     g = np.zeros(n)
     accumulate(H, g, ee.J, rate_ee, np.ones(ee.J.shape[0]))
     accumulate(H, g, c.J, rate_c, c.weight)
-    dtheta_2 = solve_normal(H, g, lambda2)
+    dtheta_2 = refine_floor(H, solve_normal(H, g, lambda2), s.damping_min**2)  # H += λ² I
     if not problem.attitude_enabled:
         return dtheta_2
     return dtheta_1 + matvec(ff.P, dtheta_2)
