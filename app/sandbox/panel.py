@@ -27,11 +27,12 @@ from .escape import StallEscape
 from .gate import ClientGate, finite_vector, matrix_from_rpy_deg, near_target, rpy_deg
 from .limits_tab import LimitsTab
 from .planned import PlannedReach, real_search
-from .plots import build_plots
+from .plots import build_plots, plot_specs
 from .publisher import Publisher
 from .roles import Roles
 from .scene import Scene, Shown
 from .teaching import TeachingTab
+from .torque import TorqueMeter
 from .viewport import ViewportFraming
 
 LEGEND = (
@@ -228,7 +229,9 @@ class SandboxGui:
             self.constraint_list = gui.add_markdown("no active constraint")
 
         with tabs.add_tab("Plots"):
-            self.plots = build_plots(gui)
+            self.torque = TorqueMeter(robot, getattr(self.loop, "h0", None))
+            self.plot_specs = plot_specs(self.torque.ratio)
+            self.plots = build_plots(gui, self.plot_specs)
 
         with tabs.add_tab("Teaching"):
             self.teaching = TeachingTab(gui, snap.settings.solver, robot.n)

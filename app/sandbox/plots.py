@@ -4,7 +4,9 @@ series only while the ghost runs.
 
 uPlot formats tick labels to three decimals and viser passes it no formatter, so the
 values are scaled instead: each plot picks the SI prefix that brings its largest value
-into [1, 1000) and names it in its title.
+into [1, 1000) and names it in its title. A unitless plot keeps a 0–1 axis (grown when a
+value exceeds 1) and may name what its values are a fraction of (the torque plot's
+"peak τ / effort").
 """
 
 from __future__ import annotations
@@ -31,11 +33,12 @@ class PlotSpec:
     labels: tuple[str, ...]
     ghost_column: int | None = None  # the ghost's series, shown only while it runs
     prefix: bool = True  # an SI prefix on the unit (else a power of ten in front)
+    label: str | None = None  # a unitless plot's label in the title (not rescaled)
 
 
 # History rows (publisher): t, attitude [rad], ghost attitude, ee [m], ghost ee,
 # activation (joint position, joint speed, clearance), ‖θ̇‖ [rad/s], ghost ‖θ̇‖,
-# momentum residual.
+# momentum residual, joint torque (TORQUE_COLUMN: see torque_spec).
 SPECS = {
     "attitude": PlotSpec("Base attitude error ‖e_b‖", "rad", (1,), ("main",), 2),
     "ee": PlotSpec("End-effector position error", "m", (3,), ("main",), 4),
@@ -51,6 +54,30 @@ SPECS = {
     ),
 }
 COLORS = (MAIN, GHOST, "#3cb44b")
+TORQUE_COLUMN = 11
+TORQUE_TITLE = "Joint torque (inverse dynamics)"
+
+
+def torque_spec(ratio: bool) -> PlotSpec:
+    """The torque plot (:class:`~.torque.TorqueMeter`): ``max_i |τ_i| / effort_i`` when
+    the URDF gives every joint an effort (``ratio``), else ``max_i |τ_i|`` in N·m."""
+    if ratio:
+        return PlotSpec(
+            TORQUE_TITLE + " max |τᵢ|/effortᵢ", None, (TORQUE_COLUMN,), ("main",),
+            label="peak τ / effort",
+        )  # fmt: skip
+    return PlotSpec(TORQUE_TITLE + " max |τᵢ|", "N·m", (TORQUE_COLUMN,), ("main",))
+
+
+def plot_specs(torque_ratio: bool) -> dict[str, PlotSpec]:
+    """Every plot of the Plots tab: :data:`SPECS` and the torque plot."""
+    return {**SPECS, "torque": torque_spec(torque_ratio)}
+
+
+def title_of(spec: PlotSpec, unit: str | None) -> str:
+    """``spec``'s title with its unit (or its unitless label) in brackets."""
+    name = unit or spec.label
+    return spec.title + (f" [{name}]" if name else "")
 
 
 def unit_for(peak: float, unit: str, prefix: bool = True) -> tuple[float, str]:
@@ -74,25 +101,31 @@ def series_of(spec: PlotSpec, ghost: bool) -> tuple[dict[str, Any], ...]:
     )
 
 
-def build_plots(gui: Any) -> dict[str, Any]:
+def build_plots(gui: Any, specs: dict[str, PlotSpec] = SPECS) -> dict[str, Any]:
     """The plot handles, in the current GUI container (the Plots tab)."""
     plots = {}
-    for key, spec in SPECS.items():
+    for key, spec in specs.items():
         series = series_of(spec, ghost=False)
         plots[key] = gui.add_uplot(
             data=tuple(np.zeros(2) for _ in series),
             series=series,
-            title=spec.title + (f" [{spec.unit}]" if spec.unit else ""),
+            title=title_of(spec, spec.unit),
             scales={"x": {"time": False}, "y": {"range": (0.0, 1.0)}},
             aspect=2.0,
         )
     return plots
 
 
-def publish_plots(plots: dict[str, Any], history: np.ndarray, ghost: bool, shown: Any) -> None:
+def publish_plots(
+    plots: dict[str, Any],
+    history: np.ndarray,
+    ghost: bool,
+    shown: Any,
+    specs: dict[str, PlotSpec] = SPECS,
+) -> None:
     """Write each plot from ``history`` (columns × samples): units, scale and series."""
     t = history[0]
-    for key, spec in SPECS.items():
+    for key, spec in specs.items():
         handle = plots[key]
         columns = list(spec.columns)
         if ghost and spec.ghost_column is not None:
@@ -100,16 +133,16 @@ def publish_plots(plots: dict[str, Any], history: np.ndarray, ghost: bool, shown
         values = history[columns]
         peak = float(np.max(np.abs(values))) if values.size else 0.0
         factor, unit = (1.0, "") if spec.unit is None else unit_for(peak, spec.unit, spec.prefix)
-        title = spec.title + (f" [{unit}]" if unit else "")
-        top = "auto" if peak * factor > 0.0 else 1.0  # all zero: a 0–1 axis, not "0 0 0"
+        title = title_of(spec, unit)
+        top: float | str = "auto" if peak * factor > 0.0 else 1.0  # all zero: 0–1, not "0 0 0"
         series = series_of(spec, ghost and spec.ghost_column is not None)
         with_ghost = len(series) - 1 > len(spec.columns)
         if shown.get(f"plot:{key}:series") != with_ghost:
             handle.series = series
             shown.remember(f"plot:{key}:series", with_ghost)
         shown.set(f"plot:{key}:title", handle, "title", title)
-        if spec.unit is None:
-            top = 1.0
+        if spec.unit is None:  # a fraction: 0–1, unless a value exceeds 1
+            top = 1.0 if peak <= 1.0 else "auto"
         if shown.get(f"plot:{key}:top") != top:
             y = {} if top == "auto" else {"range": (0.0, top)}
             handle.scales = {"x": {"time": False}, "y": y}

@@ -3,7 +3,9 @@
 :class:`Publisher` runs in its own thread at ``publish_rate`` (frames are skipped, never
 queued, when publishing is slow). Every frame poses the robot; plots, trail and the
 constraint markers refresh at 10 Hz, the panel's text at 4 Hz. Everything shown comes
-from the snapshot (the planner's :class:`StepResult`): nothing is recomputed here.
+from the snapshot (the planner's :class:`StepResult`); the one figure computed here is
+the joint torque of the torque plot (inverse dynamics of the snapshot's state,
+:mod:`.torque`, once per plot sample: never in the control loop).
 
 Only the publisher thread touches the plot history and the trail: another thread
 asks for them to be cleared (:meth:`Publisher.clear_history`) and the next frame does
@@ -28,6 +30,7 @@ from ..ratelog import ThrottledLog, snippet
 from ..why import ActiveConstraint, Why, closing_rate, explain
 from .gate import rpy_deg
 from .plots import publish_plots
+from .torque import TorqueMeter
 
 log = logging.getLogger(__name__)
 _failures = ThrottledLog(log, interval=5.0)
@@ -55,6 +58,8 @@ class PanelView(Protocol):
     inbound: Any  # InboundGate or None
     last_edit: dict[str, float]
     plots: dict[str, Any]
+    plot_specs: dict[str, Any]  # key -> PlotSpec of each plot
+    torque: TorqueMeter  # the torque plot's inverse dynamics
     # markdown handles
     status: Any
     plan_status: Any
@@ -139,6 +144,7 @@ class Publisher:
             self._clear.clear()
             self._trail.clear()
             self._history.clear()
+            gui.torque.reset()
         gui.planned.tick(snap)  # a running plan's next command (cheap, never blocks)
         self._watch_stall(snap)
         with gui.server.atomic():
@@ -200,12 +206,14 @@ class Publisher:
                     float(np.linalg.norm(snap.dtheta)),
                     float(np.linalg.norm(ghost.dtheta)) if ghost is not None else 0.0,
                     snap.momentum_residual,
+                    self.gui.torque.sample(snap.t, snap.q, snap.dtheta),
                 )
             )
         if len(self._history) >= 2:
             # Row copies: viser sends the arrays' buffers, so they must be contiguous.
             h = np.ascontiguousarray(np.array(self._history, dtype=np.float64).T)
-            publish_plots(self.gui.plots, h, ghost is not None, self.gui.shown)
+            gui = self.gui
+            publish_plots(gui.plots, h, ghost is not None, gui.shown, gui.plot_specs)
 
     def _publish_panel(self, snap: Snapshot, now: float) -> None:
         gui, shown = self.gui, self.gui.shown
