@@ -43,19 +43,25 @@ def _input_handles(sandbox):
 
 
 def test_no_gui_element_can_carry_a_file_or_a_path(sandbox):
-    """Only sliders, checkboxes, dropdowns, number vectors and button groups: no upload
-    button, no text field; every callback is the sandbox's own (guarded by its ClientGate)."""
+    """Only sliders, checkboxes, dropdowns, button groups and numeric text fields (each
+    text input is a NumberField's: its text is only ever parsed as numbers): no upload
+    button, no free text; every callback is the sandbox's own (guarded by its ClientGate)."""
     kinds = {type(h).__name__ for h in _input_handles(sandbox)}
     allowed = {
         "GuiSliderHandle",
         "GuiMultiSliderHandle",
         "GuiCheckboxHandle",
         "GuiDropdownHandle",
-        "GuiVector2Handle",
-        "GuiVector3Handle",
+        "GuiTextHandle",
         "GuiButtonGroupHandle",
     }
     assert kinds <= allowed, kinds - allowed
+    numeric = {
+        id(field.handle)
+        for field in (*sandbox.gui.numbers.values(), *sandbox.gui.limits.numbers.values())
+    }
+    texts = [h for h in _input_handles(sandbox) if type(h).__name__ == "GuiTextHandle"]
+    assert texts and all(id(h) in numeric for h in texts), [h.label for h in texts]
     for handle in _input_handles(sandbox):
         for cb in handle._impl.update_cb:
             module = getattr(cb, "__module__", "") or ""

@@ -383,10 +383,14 @@ def test_browser_wrong_types_do_not_break_the_server(sandbox, client):
 def test_browser_nan_target_fields_are_refused(sandbox, client):
     gui = sandbox.gui
     before = sandbox.loop.snapshot.targets.copy()
-    _gui_update(client, gui.ee_position, (math.nan, 0.0, 0.0))
+    shown = gui.ee_position.value
+    _gui_update(client, gui.ee_position, "nan, 0, 0")  # the numeric fields take text
     wait_until(lambda: _notified(sandbox, client.client_id, "'Position [m]' must be finite"))
-    _gui_update(client, gui.base_rpy, (0.0, math.inf, 0.0))
+    wait_until(lambda: gui.ee_position.value == shown, what="the target shown again")
+    _gui_update(client, gui.base_rpy, "0, inf, 0")
     wait_until(lambda: _notified(sandbox, client.client_id, "'Attitude rpy [°]' must be finite"))
+    _gui_update(client, gui.obstacle_position, (math.nan, 0.0, 0.0))  # not even a text
+    wait_until(lambda: _notified(sandbox, client.client_id, "'Centre [m]' takes a text"))
     _gui_update(client, gui.obstacle_radius, -3.0)
     wait_until(lambda: _notified(sandbox, client.client_id, "'Radius [m]': -3 is outside"))
     wait_until(lambda: gui.obstacle_radius.value == before.obstacle_radius)

@@ -143,7 +143,7 @@ def test_numeric_target_entry_moves_the_arm(sandbox: Sandbox, page) -> None:
     start_target = snap.targets.p_world_ee.copy()
     start_q = snap.q.copy()
     new_z = round(float(start_target[2]) - 0.08, 4)
-    _type(_vector_inputs(page, "Position [m]").nth(2), f"{new_z}")
+    _type_component(page, "Position [m]", 2, f"{new_z}")
     wait_for(
         lambda: abs(sandbox.loop.snapshot.targets.p_world_ee[2] - new_z) < 1e-6,
         5.0,
@@ -356,18 +356,34 @@ def test_why_line_names_the_constraint_holding_the_arm(sandbox: Sandbox, page) -
                 loop.set_joint_range(i, float(robot.lower[i]), float(robot.upper[i]))
 
 
-def _vector_inputs(page, label: str):
-    first = input_by_label(page, label)
-    return first.locator("xpath=ancestor::div[contains(@class,'mantine-Flex-root')][1]").locator(
-        "input"
-    )
+def _number_field(page, label: str):
+    """The text input of the numeric field labelled ``label`` (viser's text input has no
+    id for its ``<label for>``: the input in the label's row)."""
+    label_element = page.locator("label", has_text=label).first
+    row = label_element.locator("xpath=ancestor::div[contains(@class,'mantine-Flex-root')][1]")
+    return row.locator("input").first
+
+
+def _numbers(field) -> list[float]:
+    """The numbers a numeric field shows ("0.8, 0.17, 0.66")."""
+    return [float(v) for v in field.input_value().split(",")]
 
 
 def _type(field, text: str) -> None:
-    """Type ``text`` into a number field and leave it, as a person does (Enter, Tab)."""
+    """Type ``text`` into a field and leave it, as a person does (Enter, Tab)."""
     field.fill(text)
     field.press("Enter")
     field.press("Tab")
+
+
+def _type_component(page, label: str, index: int, value: str):
+    """Retype component ``index`` of the numeric field ``label`` (the others as shown);
+    the field."""
+    field = _number_field(page, label)
+    parts = [v.strip() for v in field.input_value().split(",")]
+    parts[index] = value
+    _type(field, ", ".join(parts))
+    return field
 
 
 def test_limits_typed_exactly_restored_and_reset(sandbox: Sandbox, page) -> None:
@@ -375,8 +391,7 @@ def test_limits_typed_exactly_restored_and_reset(sandbox: Sandbox, page) -> None
     angle; "Restore URDF range" and Reset bring the URDF range back."""
     robot, loop = sandbox.robot, sandbox.loop
     open_tab(page, "Limits")
-    upper = _vector_inputs(page, "joint1 lower, upper").nth(1)
-    _type(upper, "115")
+    _type_component(page, "joint1 lower, upper", 1, "115")
     wait_for(lambda: abs(np.rad2deg(loop.snapshot.upper[0]) - 115.0) < 1e-6, 5.0, "upper = 115°")
     theta1 = np.rad2deg(robot.theta(loop.snapshot.q)[0])
     page.locator("label", has_text="joint1 [°] · now").first.wait_for(timeout=5_000)
@@ -396,12 +411,11 @@ def test_malformed_limit_is_refused_with_a_message(sandbox: Sandbox, page) -> No
     """An upper bound beyond the URDF's is refused by name; the field shows the bound."""
     robot, loop = sandbox.robot, sandbox.loop
     open_tab(page, "Limits")
-    upper = _vector_inputs(page, "joint2 lower, upper").nth(1)
-    _type(upper, "500")
+    field = _type_component(page, "joint2 lower, upper", 1, "500")
     page.get_by_text("outside the URDF limits").first.wait_for(timeout=10_000)
     assert loop.snapshot.upper[1] == robot.upper[1]
     hi = np.rad2deg(robot.upper[1])
-    wait_for(lambda: abs(float(upper.input_value()) - hi) < 0.01, 5.0, "the field reverted")
+    wait_for(lambda: abs(_numbers(field)[1] - hi) < 0.01, 5.0, "the field reverted")
 
 
 def test_far_target_is_refused_with_a_message(sandbox: Sandbox, page) -> None:
@@ -409,12 +423,35 @@ def test_far_target_is_refused_with_a_message(sandbox: Sandbox, page) -> None:
     loop = sandbox.loop
     open_tab(page, "Control")
     before = loop.snapshot.targets.p_world_ee.copy()
-    x_input = _vector_inputs(page, "Position [m]").nth(0)
-    _type(x_input, "1000")
+    field = _type_component(page, "Position [m]", 0, "1000")
     page.get_by_text("targets farther than 10 m are refused").first.wait_for(timeout=10_000)
     time.sleep(0.3)
     assert np.array_equal(loop.snapshot.targets.p_world_ee, before)
-    wait_for(lambda: abs(float(x_input.input_value()) - before[0]) < 1e-3, 5.0, "reverted")
+    wait_for(lambda: abs(_numbers(field)[0] - before[0]) < 1e-3, 5.0, "reverted")
+
+
+def test_malformed_number_is_refused_with_a_message(sandbox: Sandbox, page) -> None:
+    """ "abc" typed in the end-effector target: a notification says it is not a number,
+    the field shows the target again and the loop's target is unchanged (viser's number
+    inputs emptied the field and told nobody)."""
+    loop = sandbox.loop
+    open_tab(page, "Control")
+    _dismiss_notifications(page)
+    field = _number_field(page, "Position [m]")
+    wait_for(lambda: len(field.input_value().split(",")) == 3, 5.0, "the target shown")
+    shown = field.input_value()
+    before = loop.snapshot.targets.p_world_ee.copy()
+    _type(field, "abc")
+    message = page.get_by_text("'Position [m]': 'abc' is not a number").first
+    message.wait_for(timeout=10_000)
+    wait_for(lambda: field.input_value() == shown, 5.0, f"the field to show {shown!r} again")
+    assert np.allclose(_numbers(field), before, atol=1e-4)
+    assert np.array_equal(loop.snapshot.targets.p_world_ee, before)
+    # an unfinished text is refused too, once left alone, with what it lacks
+    _type(field, "0.5, 0.1")
+    page.get_by_text("'Position [m]' needs 3 numbers, got 2").first.wait_for(timeout=10_000)
+    wait_for(lambda: field.input_value() == shown, 5.0, "the field shown again")
+    assert np.array_equal(loop.snapshot.targets.p_world_ee, before)
 
 
 def test_teaching_tab_renders_the_running_law_as_maths(sandbox: Sandbox, page) -> None:

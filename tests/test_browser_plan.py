@@ -41,16 +41,14 @@ def ee_error_mm(page) -> float:
 
 
 def type_target(page, goal: np.ndarray):
-    """Type the end-effector target into the Control tab's three fields; their row."""
-    label = page.locator("label", has_text="Position [m]").first.get_attribute("for")
-    row = page.locator(f"[id='{label}']")
-    row = row.locator("xpath=ancestor::div[contains(@class,'mantine-Flex-root')][1]")
-    for k in range(3):
-        field = row.locator("input").nth(k)
-        field.fill(f"{goal[k]:.4f}")
-        field.press("Enter")
-    row.locator("input").nth(2).press("Tab")
-    return row
+    """Type the end-effector target into the Control tab's field ("x, y, z"); the field."""
+    label = page.locator("label", has_text="Position [m]").first
+    row = label.locator("xpath=ancestor::div[contains(@class,'mantine-Flex-root')][1]")
+    field = row.locator("input").first
+    field.fill(", ".join(f"{v:.4f}" for v in goal))
+    field.press("Enter")
+    field.press("Tab")
+    return field
 
 
 def test_plan_reach_reconfigures_then_reaches(served: str) -> None:
@@ -65,7 +63,7 @@ def test_plan_reach_reconfigures_then_reaches(served: str) -> None:
             page.get_by_role("button", name="Pause").click()  # the whole target at once
             page.get_by_text("⏸ paused").first.wait_for(timeout=10_000)
             print(f"paused {time.monotonic() - t0:.1f} s", flush=True)
-            row = type_target(page, goal)
+            field = type_target(page, goal)
             print(f"typed {time.monotonic() - t0:.1f} s", flush=True)
             time.sleep(1.0)  # the typed target reaches the (paused) loop
             page.get_by_role("button", name="Plan reach").click()
@@ -85,7 +83,7 @@ def test_plan_reach_reconfigures_then_reaches(served: str) -> None:
             # error that counts is the one once the target is the goal again (plan done).
             page.get_by_text("plan done").first.wait_for(timeout=15_000)
             print(f"plan done {time.monotonic() - t0:.1f} s", flush=True)
-            shown = [float(row.locator("input").nth(k).input_value()) for k in range(3)]
+            shown = [float(v) for v in field.input_value().split(",")]
             # the target is the goal (the field is rewritten when it moves by > 1 mm)
             np.testing.assert_allclose(shown, goal, atol=1.1e-3)
             error = ee_error_mm(page)

@@ -222,13 +222,14 @@ def test_a_refused_value_is_put_back_for_every_client(sandbox):
             ]
 
         updates = wait_until(resent, what="the valid value re-sent to the watcher")
-        assert all(len(m["updates"]["value"]) == 3 for m in updates)
-        assert len(gui.ee_position.value) == 3 and gui.obstacle_radius.value <= 1.0
+        field = gui.numbers["ee_position"]  # a text of three numbers
+        assert all(len(field.parse(m["updates"]["value"])) == 3 for m in updates)
+        assert len(field.parse(gui.ee_position.value)) == 3 and gui.obstacle_radius.value <= 1.0
         with WsClient(sandbox.port, keep=5000) as fresh:
             wait_until(lambda: fresh.received > 5)
             time.sleep(0.3)
             values = [v for m in fresh.messages if m.get("uuid") == uuid for v in _values(m)]
-            assert values and all(len(v) == 3 for v in values), values
+            assert values and all(len(field.parse(v)) == 3 for v in values), values
             radius = _uuid(gui.obstacle_radius)
             values = [v for m in fresh.messages if m.get("uuid") == radius for v in _values(m)]
             assert values and all(v <= 1.0 for v in values), values

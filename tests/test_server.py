@@ -123,13 +123,14 @@ def test_spectator_input_is_rejected(space_robot: RobotModel) -> None:
         sb.roles.add(1)
         sb.roles.add(2)
         before = sb.loop.snapshot.targets.p_world_ee.copy()
+        typed = ", ".join(map(repr, (before + [0.0, 0.0, 0.2]).tolist()))  # what was typed
         spectator = SimpleNamespace(client_id=2, client=None, target=gui.ee_position)
-        gui.ee_position.value = tuple(before + [0.0, 0.0, 0.2])
+        gui.ee_position.value = typed
         gui._on_ee_position(spectator)
         time.sleep(0.05)
         assert np.allclose(sb.loop.snapshot.targets.p_world_ee, before)
         driver = SimpleNamespace(client_id=1, client=None, target=gui.ee_position)
-        gui.ee_position.value = tuple(before + [0.0, 0.0, 0.2])
+        gui.ee_position.value = typed
         gui._on_ee_position(driver)
         time.sleep(0.05)
         assert np.allclose(sb.loop.snapshot.targets.p_world_ee, before + [0.0, 0.0, 0.2])

@@ -1,5 +1,7 @@
 """The Limits tab: per bounded joint a range slider (its label shows the current angle),
-numeric lower/upper fields, and "restore URDF range" buttons (per joint and all).
+a "lower, upper" field (a :class:`~.number_field.NumberField`: typed text parsed by the
+server, malformed text refused with a message), and "restore URDF range" buttons (per
+joint and all).
 
 Every edit goes to the loop as ``set_joint_range`` through the :class:`~.gate.ClientGate`
 (the loop checks the range against the URDF's: out-of-range or reversed values are
@@ -8,6 +10,7 @@ refused with a notification and the fields show the planner's bounds again).
 
 from __future__ import annotations
 
+import time
 from collections.abc import Callable
 from typing import Any
 
@@ -18,6 +21,7 @@ from space_teleop.planner.model import RobotModel
 
 from ..loop.messages import Snapshot
 from .gate import ClientGate
+from .number_field import NumberField
 
 RESTORE = "Restore URDF range"
 RESTORE_ALL = "Restore all URDF ranges"
@@ -32,8 +36,16 @@ class LimitsTab:
     """Builds the tab's elements in the current GUI container; :meth:`refresh` shows the
     planner's bounds and the joint angles."""
 
-    def __init__(self, gui: Any, gate: ClientGate, loop: Any, robot: RobotModel) -> None:
+    def __init__(
+        self,
+        gui: Any,
+        gate: ClientGate,
+        loop: Any,
+        robot: RobotModel,
+        last_edit: dict[str, float] | None = None,
+    ) -> None:
         self.gate, self.loop, self.robot = gate, loop, robot
+        self.last_edit = {} if last_edit is None else last_edit  # key -> time of an edit
         gui.add_markdown(
             "Narrow or widen each joint's range within the URDF limits (drag, or type "
             "the lower and upper bound); the planner uses the new bounds at the next "
@@ -42,7 +54,7 @@ class LimitsTab:
         self.restore_all = gui.add_button_group("All joints", (RESTORE_ALL,))
         gate.on(self.restore_all, self._on_restore_all, "on_click")
         self.sliders: dict[int, viser.GuiMultiSliderHandle] = {}
-        self.fields: dict[int, Any] = {}
+        self.fields: dict[int, NumberField] = {}
         self.labels: dict[int, str] = {}
         for i, joint in enumerate(robot.joints):
             if not joint.bounded:
@@ -54,39 +66,67 @@ class LimitsTab:
             label = f"{joint.name} [{unit}]"
             self.labels[i] = label
             slider = gui.add_multi_slider(label, lo, hi, step, (lo, hi), min_range=step)
-            field = gui.add_vector2(
-                f"{joint.name} lower, upper [{unit}]", (round(lo, 3), round(hi, 3)),
-                step=0.1 if unit == "°" else 0.001,
-                hint=f"URDF range [{lo:.1f}, {hi:.1f}] {unit}",
+            field = NumberField(
+                gui, f"{joint.name} lower, upper [{unit}]", (lo, hi), 3,
+                hint=f"two numbers separated by a comma; URDF range [{lo:.1f}, {hi:.1f}] {unit}",
             )  # fmt: skip
             restore = gui.add_button_group(f"{joint.name} URDF", (RESTORE,))
-            gate.on(slider, self._on_range(i, slider, scale, snap_to_urdf=True))
-            gate.on(field, self._on_range(i, field, scale, snap_to_urdf=False))
+            gate.on(slider, self._on_range(i, slider, scale))
+            gate.on(field.handle, self._on_field(i, field, scale))
             gate.on(restore, self._on_restore(i), "on_click")
             self.sliders[i], self.fields[i] = slider, field
+
+    @property
+    def numbers(self) -> dict[str, NumberField]:
+        """The lower/upper fields by their key in ``last_edit`` (``limit_field:i``)."""
+        return {f"limit_field:{i}": field for i, field in self.fields.items()}
 
     # ------------------------------------------------------------------ callbacks
 
     def _send(self, event: Any, i: int, lo: float, hi: float) -> bool:
         return self.gate.command(event, self.loop.set_joint_range, i, lo, hi)
 
-    def _on_range(
-        self, i: int, handle: Any, scale: float, snap_to_urdf: bool
-    ) -> Callable[[viser.GuiEvent], None]:
+    def _on_range(self, i: int, handle: Any, scale: float) -> Callable[[viser.GuiEvent], None]:
         def callback(event: viser.GuiEvent) -> None:
             if self.gate.spectator(event):
                 self.show_bounds(i, self.loop.snapshot)
                 return
             lo, hi = (float(v) / scale for v in handle.value)
-            if snap_to_urdf:
-                # The slider rounds to its step: clamp into the URDF range before sending
-                # (only a rounding's worth: a client sending far-out values is refused).
-                step = 1.0 / scale
-                if self.robot.lower[i] - step <= lo < self.robot.lower[i]:
-                    lo = float(self.robot.lower[i])
-                if self.robot.upper[i] < hi <= self.robot.upper[i] + step:
-                    hi = float(self.robot.upper[i])
+            # The slider rounds to its step: clamp into the URDF range before sending
+            # (only a rounding's worth: a client sending far-out values is refused).
+            step = 1.0 / scale
+            if self.robot.lower[i] - step <= lo < self.robot.lower[i]:
+                lo = float(self.robot.lower[i])
+            if self.robot.upper[i] < hi <= self.robot.upper[i] + step:
+                hi = float(self.robot.upper[i])
             if not self._send(event, i, lo, hi):
+                self.show_bounds(i, self.loop.snapshot)
+
+        return callback
+
+    def _on_field(
+        self, i: int, field: NumberField, scale: float
+    ) -> Callable[[viser.GuiEvent], None]:
+        key = f"limit_field:{i}"
+
+        def callback(event: viser.GuiEvent) -> None:
+            if event.client_id is None:  # the echo of the server's own write
+                return
+            if self.gate.spectator(event):
+                self.show_bounds(i, self.loop.snapshot)
+                return
+            now = time.monotonic()
+            self.last_edit[key] = now
+            values = field.typed(event, now, self.gate.notify)
+            if values is None:
+                if not field.pending:  # refused: the field shows the bounds again
+                    self.last_edit.pop(key, None)
+                return
+            lo, hi = (float(v) / scale for v in values)
+            if self._send(event, i, lo, hi):
+                field.remember(values)
+            else:
+                self.last_edit.pop(key, None)
                 self.show_bounds(i, self.loop.snapshot)
 
         return callback
@@ -122,7 +162,7 @@ class LimitsTab:
         scale, _ = joint_scale(self.robot.joints[i].kind)
         value = (float(snap.lower[i] * scale), float(snap.upper[i] * scale))
         self.sliders[i].value = value
-        self.fields[i].value = (round(value[0], 3), round(value[1], 3))
+        self.fields[i].write(value)
 
     def refresh(self, snap: Snapshot, shown: Any, recent: set[str]) -> None:
         """Bounds from the planner (unless just edited) and each joint's angle in its
@@ -134,7 +174,6 @@ class LimitsTab:
             if abs(slider.value[0] - value[0]) > 0.3 or abs(slider.value[1] - value[1]) > 0.3:
                 shown.set(f"limit:{i}", slider, "value", value, 1e-3)
             if f"limit_field:{i}" not in recent:
-                rounded = (round(value[0], 3), round(value[1], 3))
-                shown.set(f"limit_field:{i}", self.fields[i], "value", rounded, 1e-3)
+                self.fields[i].show(value, 1e-3)
             angle = round(float(theta[i] * scale), 1 if unit == "°" else 3)
             shown.set(f"limit_label:{i}", slider, "label", f"{self.labels[i]} · now {angle:+g}")

@@ -26,6 +26,7 @@ from ..loop.validation import solver_names
 from .escape import StallEscape
 from .gate import ClientGate, finite_vector, matrix_from_rpy_deg, near_target, rpy_deg
 from .limits_tab import LimitsTab
+from .number_field import NumberField
 from .planned import PlannedReach, real_search
 from .plots import build_plots, plot_specs
 from .publisher import Publisher
@@ -99,6 +100,7 @@ class SandboxGui:
         self.gate = ClientGate(server, roles)
         self.shown = Shown()  # last value written to each handle (avoid resend)
         self.last_edit: dict[str, float] = {}  # field -> wall time of a GUI edit
+        self.numbers: dict[str, NumberField] = {}  # the Control tab's numeric fields
         self._role_handles: dict[int, Any] = {}
         self._connect_lock = threading.Lock()
         self._gone: set[int] = set()  # clients that left before their connect callback
@@ -156,14 +158,13 @@ class SandboxGui:
             on(buttons, self._on_run_button, "on_click")
             t = snap.targets
             with gui.add_folder("End-effector target"):
-                self.ee_position = gui.add_vector3(
-                    "Position [m]", tuple(np.round(t.p_world_ee, 4)), step=0.01
+                self.ee_position = self._number_field(
+                    "ee_position", "Position [m]", t.p_world_ee, 4, self._on_ee_position
                 )
-                self.ee_rpy = gui.add_vector3(
-                    "Orientation rpy [°]", tuple(np.round(rpy_deg(t.R_world_ee), 2)), step=1.0
-                )
-                on(self.ee_position, self._on_ee_position)
-                on(self.ee_rpy, lambda event: self._on_rpy(event, "ee_rpy", "R_world_ee"))
+                self.ee_rpy = self._number_field(
+                    "ee_rpy", "Orientation rpy [°]", rpy_deg(t.R_world_ee), 2,
+                    lambda event: self._on_rpy(event, "ee_rpy", "R_world_ee"),
+                )  # fmt: skip
                 # A one-button group: the panel's inputs are of the kinds the
                 # inbound gate checks (no bare button, tests/test_access.py).
                 self.plan_button = gui.add_button_group("Planned path", ("Plan reach",))
@@ -177,19 +178,19 @@ class SandboxGui:
                 )
                 on(self.escape_box, self._on_escape)
             with gui.add_folder("Base attitude target"):
-                self.base_rpy = gui.add_vector3(
-                    "Attitude rpy [°]", tuple(np.round(rpy_deg(t.R_world_base), 2)), step=1.0
-                )
-                on(self.base_rpy, lambda event: self._on_rpy(event, "base_rpy", "R_world_base"))
+                self.base_rpy = self._number_field(
+                    "base_rpy", "Attitude rpy [°]", rpy_deg(t.R_world_base), 2,
+                    lambda event: self._on_rpy(event, "base_rpy", "R_world_base"),
+                )  # fmt: skip
             with gui.add_folder("Presets"):
                 self.preset = gui.add_dropdown("Motion", PRESET_NAMES)
                 preset_buttons = gui.add_button_group("Preset", ("Start", "Stop"))
                 on(preset_buttons, self._on_preset, "on_click")
             with gui.add_folder("Obstacle"):
-                self.obstacle_position = gui.add_vector3(
-                    "Centre [m]", tuple(np.round(t.obstacle_center, 4)), step=0.01
-                )
-                on(self.obstacle_position, self._on_obstacle_position)
+                self.obstacle_position = self._number_field(
+                    "obstacle_position", "Centre [m]", t.obstacle_center, 4,
+                    self._on_obstacle_position,
+                )  # fmt: skip
                 self.obstacle_radius = gui.add_slider(
                     "Radius [m]", 0.05, 1.0, 0.01, float(t.obstacle_radius)
                 )
@@ -219,7 +220,7 @@ class SandboxGui:
                     self.gain_handles[field] = handle
 
         with tabs.add_tab("Limits"):
-            self.limits = LimitsTab(gui, self.gate, self.loop, robot)
+            self.limits = LimitsTab(gui, self.gate, self.loop, robot, self.last_edit)
             self.limit_sliders = self.limits.sliders
             self.joint_table = gui.add_markdown("")
 
@@ -291,50 +292,81 @@ class SandboxGui:
             self.last_edit.clear()
             self.scene.interrupt_drags()
 
-    def _on_ee_position(self, event: viser.GuiEvent) -> None:
-        if self.gate.spectator(event):
-            self.shown.forget("ee_position")
-            return
-        typed = np.array(event.target.value, dtype=float)
-        self.planned.cancel("a target was typed")
+    def _number_field(
+        self, key: str, label: str, values: Any, decimals: int, callback: Callable[[Any], None]
+    ) -> Any:
+        """A :class:`NumberField` (its text handle returned) whose edits go to ``callback``."""
+        size = len(np.asarray(values).reshape(-1))
+        field = NumberField(
+            self.server.gui, label, values, decimals,
+            hint=f"{size} numbers separated by commas (a malformed text is refused)",
+        )  # fmt: skip
+        self.numbers[key] = field
+        self.gate.on(field.handle, callback)
+        return field.handle
 
-        def send() -> None:
+    def settle_fields(self, now: float) -> None:
+        """Refuse the numeric texts left unfinished (the publisher calls this)."""
+        fields = {**self.numbers, **self.limits.numbers}
+        for key, field in fields.items():
+            if field.settle(now, self.gate.notify):
+                self.last_edit.pop(key, None)
+
+    def _typed(self, key: str, event: viser.GuiEvent) -> np.ndarray | None:
+        """The numbers a driver typed in field ``key``, or None (a spectator's edit, the
+        echo of a server write, or a text refused or not finished yet)."""
+        field = self.numbers[key]
+        if event.client_id is None:  # the echo of the server's own write
+            return None
+        if self.gate.spectator(event):
+            field.forget()  # the publisher writes the target back
+            return None
+        now = time.monotonic()
+        self.last_edit[key] = now  # the publisher leaves the field alone meanwhile
+        values = field.typed(event, now, self.gate.notify)
+        if values is None and not field.pending:  # refused: the field shows the target
+            self.last_edit.pop(key, None)
+        return values
+
+    def _apply_typed(self, key: str, event: viser.GuiEvent, values: np.ndarray, send) -> None:
+        """Send ``values`` (``send(values)``); a refused command shows the last valid
+        value again."""
+        field = self.numbers[key]
+        if self.gate.command(event, send, values):
+            self.last_edit[key] = time.monotonic()
+            field.remember(values)
+        else:
+            field.revert()
+            self.last_edit.pop(key, None)
+
+    def _on_ee_position(self, event: viser.GuiEvent) -> None:
+        typed = self._typed("ee_position", event)
+        if typed is None:
+            return
+        self.planned.cancel("a target was typed")
+        shown = self.numbers["ee_position"].shown
+
+        def send(values: np.ndarray) -> None:
             # Components the user did not touch keep their exact value (the field rounds).
-            finite_vector(typed, "target 'p_world_ee' position")
-            shown = self.shown.get("ee_position")
+            finite_vector(values, "target 'p_world_ee' position")
             target = self.loop.snapshot.targets.p_world_ee.copy()
-            if shown is not None:
-                changed = np.abs(typed - np.asarray(shown, dtype=float)) > 1e-9
-                target[changed] = typed[changed]
-            else:
-                target = typed
+            changed = np.abs(values - shown) > 1e-9
+            target[changed] = values[changed]
             near_target(target, self.loop.snapshot.q[0:3], "the end-effector target")
             self.loop.update_targets(p_world_ee=target)
 
-        if self.gate.command(event, send):
-            self.last_edit["ee_position"] = time.monotonic()
-            self.shown.remember("ee_position", tuple(typed))
-        else:
-            self._revert_field("ee_position")
+        self._apply_typed("ee_position", event, typed, send)
 
     def _on_rpy(self, event: viser.GuiEvent, key: str, field: str) -> None:
-        if self.gate.spectator(event):
-            self.shown.forget(key)
+        typed = self._typed(key, event)
+        if typed is None:
             return
 
-        def send() -> None:
-            rpy = finite_vector(event.target.value, "roll, pitch, yaw")
+        def send(values: np.ndarray) -> None:
+            rpy = finite_vector(values, "roll, pitch, yaw")
             self.loop.update_targets(**{field: matrix_from_rpy_deg(rpy)})
 
-        if self.gate.command(event, send):
-            self.last_edit[key] = time.monotonic()
-        else:
-            self._revert_field(key)
-
-    def _revert_field(self, key: str) -> None:
-        """After a rejected edit: the publisher writes the last valid value back."""
-        self.shown.forget(key)
-        self.last_edit.pop(key, None)
+        self._apply_typed(key, event, typed, send)
 
     def _on_preset(self, event: viser.GuiEvent) -> None:
         if self.gate.spectator(event):
@@ -366,19 +398,16 @@ class SandboxGui:
         space.show_shadows(self.show_shadows.value)
 
     def _on_obstacle_position(self, event: viser.GuiEvent) -> None:
-        if self.gate.spectator(event):
-            self.shown.forget("obstacle_position")
+        typed = self._typed("obstacle_position", event)
+        if typed is None:
             return
 
-        def send() -> None:
-            center = finite_vector(event.target.value, "obstacle centre")
+        def send(values: np.ndarray) -> None:
+            center = finite_vector(values, "obstacle centre")
             near_target(center, self.loop.snapshot.q[0:3], "the obstacle")
             self.loop.update_targets(obstacle_center=center)
 
-        if self.gate.command(event, send):
-            self.last_edit["obstacle_position"] = time.monotonic()
-        else:
-            self._revert_field("obstacle_position")
+        self._apply_typed("obstacle_position", event, typed, send)
 
     def _on_obstacle_radius(self, event: viser.GuiEvent) -> None:
         radius = self.loop.snapshot.targets.obstacle_radius

@@ -69,12 +69,11 @@ class PanelView(Protocol):
     ghost_status: Any
     teaching: Any  # TeachingTab
     loop_stats: Any
-    # input handles the publisher keeps in step with the loop
+    # inputs the publisher keeps in step with the loop
     algorithm: Any
-    ee_position: Any
-    obstacle_position: Any
-    ee_rpy: Any
-    base_rpy: Any
+    numbers: dict[str, Any]  # key -> NumberField: ee_position, obstacle_position, ee_rpy, …
+
+    def settle_fields(self, now: float) -> None: ...  # refuse unfinished numeric texts
 
 
 class Publisher:
@@ -158,6 +157,7 @@ class Publisher:
             self._publish_constraints(snap)
         gui.gate.show_notice(snap, now)
         gui.gate.show_loop_event(getattr(self.loop, "event", None))
+        gui.settle_fields(now)
         if now - self._last_slow >= 0.25:
             self._last_slow = now
             self._publish_panel(snap, now)
@@ -239,14 +239,14 @@ class Publisher:
         # Numeric target fields follow the targets unless the user just typed in them.
         t = snap.targets
         recent = {k for k, v in gui.last_edit.items() if now - v < 1.5}
-        for key, handle, value in (
-            ("ee_position", gui.ee_position, tuple(np.round(t.p_world_ee, 4))),
-            ("obstacle_position", gui.obstacle_position, tuple(np.round(t.obstacle_center, 4))),
-            ("ee_rpy", gui.ee_rpy, tuple(np.round(rpy_deg(t.R_world_ee), 2))),
-            ("base_rpy", gui.base_rpy, tuple(np.round(rpy_deg(t.R_world_base), 2))),
+        for key, value in (
+            ("ee_position", t.p_world_ee),
+            ("obstacle_position", t.obstacle_center),
+            ("ee_rpy", rpy_deg(t.R_world_ee)),
+            ("base_rpy", rpy_deg(t.R_world_base)),
         ):
             if key not in recent:
-                shown.set(key, handle, "value", value, 1e-3)
+                gui.numbers[key].show(value, 1e-3)
         gui.limits.refresh(snap, shown, recent)
         shown.set("algorithm", gui.algorithm, "value", snap.settings.solver)
         shown.set("joint_table", gui.joint_table, "content", joint_text(gui.robot, snap))
