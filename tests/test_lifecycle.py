@@ -227,7 +227,9 @@ def test_cold_start_answers_at_once_then_the_compiled_path_takes_over(served, tm
     env.pop("NUMBA_CACHE_DIR", None)
     s = served(env=env)
     assert s.wait_http(10.0) <= 10.0
-    wait_until(lambda: "compiling the fast planner" in s.log, 10.0, what=s.log)
+    # the page's 10 s is the bar; the compile's log line follows the two
+    # children's start (spawned, importing numpy/pinocchio): 30 s on a loaded 2-core box
+    wait_until(lambda: "compiling the fast planner" in s.log, 30.0, what=s.log)
     interpreted = [p for p, c in s.processes() if "spawn_main" in c and not is_compiled_loop(p)]
     assert interpreted, s.processes()
     with WsClient(s.port) as watcher:  # frames keep coming: the loop runs and publishes
