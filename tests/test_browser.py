@@ -98,25 +98,25 @@ def test_robot_renders(sandbox: Sandbox, page) -> None:
     assert len(np.unique(np.asarray(a).reshape(-1, 3), axis=0)) > 500
 
 
-@pytest.mark.parametrize(("name", "width", "height"), [("desktop", 1280, 720), ("phone", 390, 844)])
+@pytest.mark.parametrize(("name", "width", "height"), [("desktop", 1280, 720)])
 def test_screenshots_frame_the_robot_in_dark_space(
     sandbox: Sandbox, page, name: str, width: int, height: int
 ) -> None:
     """A fresh page at each viewport: the robot is framed in the part the panel leaves
-    free (many lit pixels there, on a dark sky); the screenshot goes to static/."""
+    free (many lit pixels there, on a dark sky); the screenshot goes to static/. (The
+    phone's: test_phone_layout_shows_the_whole_robot_above_a_compact_panel.)"""
     sandbox.loop.reset()
     other = page.context.browser.new_page(viewport={"width": width, "height": height})
     try:
         other.goto(sandbox.url)
-        other.get_by_text("Role: driver").wait_for(timeout=30_000)
+        other.get_by_text("Role: driver").wait_for(timeout=60_000)  # 33 s seen at load 9
         _dismiss_notifications(other)
         time.sleep(2.5)  # the framing follows the first camera message; a few frames
         png = other.screenshot()
     finally:
         other.close()
     image = _image(png)
-    # The free part: left 60 % of a landscape screen, top 35 % of a portrait one.
-    free = image[:, : int(0.6 * width)] if width > height else image[: int(0.35 * height)]
+    free = image[:, : int(0.6 * width)]  # the free part: left 60 % of a landscape screen
     luminance = free.mean(axis=2)
     lit = (luminance > 70).mean()
     assert np.median(luminance) < 40, "the sky is not dark"
@@ -124,6 +124,94 @@ def test_screenshots_frame_the_robot_in_dark_space(
     left, right = (luminance[:, :20] > 70).mean(), (luminance[:, -20:] > 70).mean()
     assert max(left, right) < 0.3, "the robot runs off the edge of the free part"
     (SCREENSHOT.parent / f"screenshot-{name}.png").write_bytes(png)
+
+
+PHONE = (390, 844)  # [CSS px] an iPhone 12-14's viewport
+SHEET = '.mantine-Paper-root[style*="position: fixed"][style*="bottom: 0"]'  # viser's sheet
+
+
+def _settled(page, height: int, timeout: float = 30.0) -> bytes:
+    """A screenshot once the view above ``height`` px stopped changing (two shots 0.3 s
+    apart differ in < 20 pixels): the renderer has drawn what it was sent."""
+    deadline = time.monotonic() + timeout
+    previous = _image(page.screenshot())
+    while True:
+        time.sleep(0.3)
+        png = page.screenshot()
+        current = _image(png)
+        changed = int((np.abs(current - previous).max(axis=2)[:height] > 40).sum())
+        if changed < 20:
+            return png
+        if time.monotonic() > deadline:
+            raise AssertionError(f"the view still changes in {changed} pixels")
+        previous = current
+
+
+def test_phone_layout_shows_the_whole_robot_above_a_compact_panel(
+    sandbox: Sandbox, page, tmp_path: Path
+) -> None:
+    """At 390×844 the panel is a bottom sheet at most 36 % of the height, the full width,
+    its tabs on one row; the robot's pixels (what changes when its meshes are hidden)
+    lie inside the screen, clear of its edges, and above the sheet. The screenshot is
+    static/screenshot-phone.png."""
+    from space_teleop.app.sandbox.phone import SHEET_FRACTION
+    from space_teleop.app.sandbox.viewport import PHONE_VIEW, fit_camera, phone_window
+
+    width, height = PHONE
+    sandbox.loop.reset()
+    before = set(sandbox.server.get_clients())
+    other = page.context.browser.new_page(viewport={"width": width, "height": height})
+    urdf = sandbox.gui.scene.urdf_vis
+    try:
+        other.goto(sandbox.url)
+        other.get_by_text("Role: driver").wait_for(timeout=60_000)
+        _dismiss_notifications(other)
+        new = set(sandbox.server.get_clients()) - before
+        assert len(new) == 1
+        client_id = new.pop()
+        framing, client = sandbox.gui.framing, sandbox.server.get_clients()[client_id]
+
+        def framed() -> bool:  # the browser reports the camera the framing sent
+            camera = client.camera
+            pose = fit_camera(framing.points, PHONE_VIEW, camera.fov, camera.aspect, phone_window())
+            return bool(np.linalg.norm(camera.position - pose["position"]) < 0.01)
+
+        wait_for(framed, 30.0, "the phone's camera framed")
+
+        sheet = other.locator(SHEET).first.bounding_box()
+        assert sheet is not None
+        assert sheet["height"] <= SHEET_FRACTION * height + 1.0, sheet
+        assert sheet["height"] <= 0.37 * height and sheet["width"] >= width - 1.0, sheet
+        tabs = other.get_by_role("tablist").first.bounding_box()
+        tab = other.get_by_role("tab", name="Control").bounding_box()
+        assert tabs is not None and tab is not None
+        assert tabs["height"] < 1.5 * tab["height"], "the tabs wrap on more than one row"
+        assert other.get_by_role("tab", name="Loop").bounding_box()["y"] == tab["y"]
+
+        top = int(sheet["y"])  # the free band above the sheet
+        _dismiss_notifications(other)  # one may have come since
+        with_robot = _settled(other, top)
+        urdf.show_visual = False
+        without_robot = _settled(other, top)
+    finally:
+        urdf.show_visual = True
+        other.close()
+    # Above the sheet (its text changes meanwhile): a robot running under the sheet
+    # would reach the band's bottom edge.
+    robot = np.abs(_image(with_robot) - _image(without_robot)).max(axis=2)[:top] > 40
+    rows, cols = np.nonzero(robot)
+    (tmp_path / "with.png").write_bytes(with_robot)
+    (tmp_path / "without.png").write_bytes(without_robot)
+    assert rows.size > 3000, f"only {rows.size} pixels changed when the robot was hidden"
+    y0, y1, x0, x1 = rows.min(), rows.max(), cols.min(), cols.max()
+    box = (int(x0), int(y0), int(x1), int(y1))
+    where = f"({tmp_path})"
+    assert x0 >= 3 and x1 <= width - 4 and y0 >= 3, f"the robot {box} touches an edge {where}"
+    assert y1 < top - 3, f"the robot {box} runs under the panel (top {top} px) {where}"
+    assert x1 - x0 >= 0.5 * width, f"the robot {box} is small on the phone"
+    sky = _image(with_robot)[:top].mean(axis=2)
+    assert np.median(sky) < 40, "the sky is not dark"
+    (SCREENSHOT.parent / "screenshot-phone.png").write_bytes(with_robot)
 
 
 def test_algorithm_dropdown_switches_the_solver(sandbox: Sandbox, page) -> None:

@@ -27,6 +27,7 @@ from .escape import StallEscape
 from .gate import ClientGate, finite_vector, matrix_from_rpy_deg, near_target, rpy_deg
 from .limits_tab import LimitsTab
 from .number_field import NumberField
+from .phone import add_phone_layout
 from .planned import PlannedReach, real_search
 from .plots import build_plots, plot_specs
 from .publisher import Publisher
@@ -106,7 +107,7 @@ class SandboxGui:
         self._gone: set[int] = set()  # clients that left before their connect callback
         self.inbound: Any = None  # the InboundGate, once installed (its counters are shown)
         self.scene = Scene(server, robot, loop.snapshot)
-        self.framing = ViewportFraming()
+        self.framing = ViewportFraming(self.scene.home_points)
         self.planned = PlannedReach(loop, real_search(robot, loop.rate, getattr(loop, "h0", None)))
         self.escape = StallEscape(self.planned)  # plans when the law stalls ("Escape stalls")
         self.scene.on_ee_edit = lambda: self.planned.cancel("the target was dragged")
@@ -239,6 +240,7 @@ class SandboxGui:
 
         with tabs.add_tab("Loop"):
             self.loop_stats = gui.add_markdown("")
+        self.phone_layout = add_phone_layout(gui)  # the compact bottom sheet on phones
 
     # ------------------------------------------------------------------ callbacks
 

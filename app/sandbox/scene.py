@@ -17,7 +17,7 @@ import viser
 import yourdfpy
 from viser.extras import ViserUrdf
 
-from space_teleop.planner.lie import quat_wxyz_from_matrix
+from space_teleop.planner.lie import matrix_from_quat_wxyz, quat_wxyz_from_matrix
 from space_teleop.planner.model import RobotModel
 
 from ..loop.messages import Snapshot
@@ -101,6 +101,34 @@ def arm_only_urdf(robot: RobotModel) -> yourdfpy.URDF:
     return yourdfpy.URDF(robot=urdf.robot, filename_handler=handler)
 
 
+def visual_points(urdf: yourdfpy.URDF, robot: RobotModel, q: np.ndarray) -> np.ndarray:
+    """(k, 3) [m, world] every vertex of the robot's visual meshes at configuration ``q``
+    (what a camera must keep in view to show the whole robot)."""
+    order = [robot.joint_names.index(name) for name in urdf.actuated_joint_names]
+    urdf.update_cfg(robot.theta(q)[order])
+    scene = urdf.scene
+    chunks = []
+    for node in scene.graph.nodes_geometry:
+        T, geometry = scene.graph[node]
+        vertices = np.asarray(getattr(scene.geometry[geometry], "vertices", np.zeros((0, 3))))
+        if len(vertices):
+            chunks.append(vertices @ np.asarray(T)[:3, :3].T + np.asarray(T)[:3, 3])
+    if not chunks:
+        return np.zeros((0, 3))
+    R = matrix_from_quat_wxyz(base_wxyz(q))
+    return np.vstack(chunks) @ R.T + q[0:3]
+
+
+def sphere_points(center: np.ndarray, radius: float, count: int = 64) -> np.ndarray:
+    """(count, 3) points spread over a sphere (a Fibonacci lattice)."""
+    k = np.arange(count) + 0.5
+    z = 1.0 - 2.0 * k / count
+    phi = np.pi * (1.0 + 5.0**0.5) * k
+    r = np.sqrt(1.0 - z * z)
+    unit = np.column_stack((r * np.cos(phi), r * np.sin(phi), z))
+    return np.asarray(center, dtype=float) + radius * unit
+
+
 def base_wxyz(q: np.ndarray) -> np.ndarray:
     """The base orientation of configuration ``q`` as viser's (w, x, y, z)."""
     return np.array([q[6], q[3], q[4], q[5]])  # pinocchio stores (x, y, z, w)
@@ -125,6 +153,15 @@ class Scene:
         urdf = load_urdf(robot)
         reach = arm_length(urdf)
         self.urdf_vis = ViserUrdf(server, urdf, root_node_name="/base")
+        t = snap.targets
+        # What a first view shows: the robot, the end-effector gizmo and the obstacle.
+        self.home_points = np.vstack(
+            (
+                visual_points(urdf, robot, snap.q),
+                sphere_points(t.p_world_ee, GIZMO_EE * reach),
+                sphere_points(t.obstacle_center, float(t.obstacle_radius)),
+            )
+        )
         self.ghost_frame = s.add_frame("/ghost_base", show_axes=False, visible=False)
         self.ghost_vis = ViserUrdf(
             server,
@@ -132,7 +169,6 @@ class Scene:
             root_node_name="/ghost_base",
             mesh_color_override=(0.35, 0.6, 1.0, 0.35),
         )
-        t = snap.targets
         self.ee_gizmo = s.add_transform_controls(
             "/targets/ee",
             scale=GIZMO_EE * reach,
