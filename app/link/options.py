@@ -77,3 +77,10 @@ def link_settings(args: argparse.Namespace) -> LinkSettings:
         drop_rate=args.drop_rate,
         seed=args.link_seed,
     )
+
+
+def link_given(args: argparse.Namespace) -> bool:
+    """Any link option was given (the sandbox then simulates a link, editable live in
+    its Link tab, even ``--delay 0``); none: no link at all (the loop as without one)."""
+    one_way = (args.delay, args.delay_up, args.delay_down, args.link_preset)
+    return any(v is not None for v in one_way) or bool(args.jitter) or bool(args.drop_rate)

@@ -49,8 +49,14 @@ def child_main(
     realtime: bool,
     snapshot_every: int,
     parent_pid: int,
+    link_seed: int | None = None,
 ) -> None:
-    """The loop process: build the loop, report ready, wait for ``go``, run, report."""
+    """The loop process: build the loop, report ready, wait for ``go``, run, report.
+
+    ``link_seed`` (not None): the robot's end of a simulated link
+    (:class:`~..link.live.RobotLink`): commands come as ``link`` packets and are taken
+    at their arrival tick, telemetry replaces the snapshots.
+    """
     # Ctrl-C reaches the whole process group, a service manager may signal every
     # process: the server decides and stops us (we also go when it is gone).
     for signum in (signal.SIGINT, signal.SIGHUP, signal.SIGTERM):
@@ -64,6 +70,11 @@ def child_main(
     if loop_kwargs.get("planner_factory") is None:
         warm_up()  # compile or load the kernels now: the first tick runs at speed
     loop = ControlLoop(robot, **loop_kwargs)
+    link = None
+    if link_seed is not None:
+        from ..link.live import RobotLink
+
+        link = RobotLink(loop, link_seed)
     out.put(("ready", loop.snapshot))
     state = {"ticks": 0, "last_stats": time.perf_counter(), "why": ""}
 
@@ -80,6 +91,8 @@ def child_main(
             loop.request_stop()
         elif command == RESET_STATS:
             loop.reset_stats()
+        elif link is not None and command.name == "link":
+            link.receive(*command.args)
         else:
             try:
                 loop.submit(command)  # validated in the parent
@@ -107,9 +120,15 @@ def child_main(
         if command.name == "go":
             if command.args and command.args[0] is not None:
                 loop.restore(command.args[0])
+            if link is not None and len(command.args) > 1:
+                link.start(*command.args[1:])
             break
         handle(command)
-    out.put(("snapshot", loop.snapshot))
+    if link is not None:
+        link.before_tick()
+        out.put(("telemetry", link.telemetry()))
+    else:
+        out.put(("snapshot", loop.snapshot))
     out.put(("stats", loop.stats()))
 
     def hook() -> None:
@@ -125,7 +144,12 @@ def child_main(
             parent_gone("the command pipe closed")
             return
         state["ticks"] += 1
-        if state["ticks"] % snapshot_every == 0:
+        if link is not None:  # telemetry of this tick, then the arrivals for the next
+            link.after_tick()
+            if state["ticks"] % snapshot_every == 0:
+                out.put(("telemetry", link.telemetry()))
+            link.before_tick()
+        elif state["ticks"] % snapshot_every == 0:
             out.put(("snapshot", loop.snapshot))
         now = time.perf_counter()
         if now - state["last_stats"] > 0.25:
@@ -139,6 +163,8 @@ def child_main(
         logging.shutdown()
         os._exit(0)  # nobody to report to; the slow interpreter teardown is skipped too
     out.put(("stats", loop.stats()))
+    if link is not None:
+        out.put(("telemetry", link.telemetry()))  # what it took, for the next child
     out.put(("final" if why == "handover" else "stopped", loop.snapshot))
     out.close()
     out.join_thread()  # delivered; skip the interpreter's slow teardown (numba, pinocchio)

@@ -77,6 +77,7 @@ class _Child:
         self.process = _CONTEXT.Process(
             target=child_main,
             args=(spec, kwargs, receive, self.out, realtime, snapshot_every, os.getpid()),
+            kwargs={"link_seed": owner.link_seed},
             name="space-teleop-loop" if compiled else "space-teleop-loop-interpreted",
             daemon=True,
         )
@@ -115,6 +116,9 @@ class _Child:
             elif kind == "snapshot":
                 if self.owner._active is self:
                     self.owner._snapshot = value
+            elif kind == "telemetry":  # a simulated link's robot end (app/link/live.py)
+                if self.owner._active is self:
+                    self.owner._telemetry(value)
             elif kind == "stats":
                 if self.owner._active is self:
                     self.owner._stats = value
@@ -166,6 +170,8 @@ def describe_exit(code: int | None) -> str:
 
 class LoopProcess(LoopCommands):
     """A :class:`ControlLoop` running in a child process (same commands and readings)."""
+
+    link_seed: int | None = None  # a simulated link's uplink seed (None: no link)
 
     def __init__(
         self,
@@ -300,11 +306,19 @@ class LoopProcess(LoopCommands):
         self._snapshot = first.first_snapshot
         self._stats = idle_stats(first.rate)
         self._active = first
-        first.send_command(Command("go", (None,)))
+        self._go(first, None)
         self._supervisor = threading.Thread(
             target=self._supervise, name="loop-supervisor", daemon=True
         )
         self._supervisor.start()
+
+    def _go(self, child: _Child, snap: Snapshot | None) -> None:
+        """Start ``child``'s loop (from ``snap``, if given); called with the send lock."""
+        child.send_command(Command("go", (snap,)))
+
+    def _telemetry(self, value: Any) -> None:
+        """Telemetry from a child with a simulated link (see app/link/live.py)."""
+        raise LoopError("telemetry from a loop process without a link")
 
     def _tell(self, text: str) -> None:
         """Record something every browser must be told (shown by the GUI)."""
@@ -363,7 +377,7 @@ class LoopProcess(LoopCommands):
             self._standby = None
             self._stats = idle_stats(standby.rate)
             self._active = standby
-            standby.send_command(Command("go", (snap,)))
+            self._go(standby, snap)
         self._compile_done = time.monotonic() - (self._compile_started or 0.0)
         log.info(
             "compiled planner active after %.1f s; loop at %.0f Hz",
@@ -403,7 +417,7 @@ class LoopProcess(LoopCommands):
         with self._send_lock:
             self._active = child
             self._stats = idle_stats(child.rate)
-            child.send_command(Command("go", (self._snapshot,)))
+            self._go(child, self._snapshot)
         if child.alive:
             log.info(
                 "control loop process restarted (%s)", "compiled" if compiled else "interpreted"
