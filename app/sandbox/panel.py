@@ -26,6 +26,7 @@ from ..loop.validation import solver_names
 from .escape import StallEscape
 from .gate import ClientGate, finite_vector, matrix_from_rpy_deg, near_target, rpy_deg
 from .limits_tab import LimitsTab
+from .link_tab import LinkTab
 from .planned import PlannedReach, real_search
 from .plots import build_plots, plot_specs
 from .publisher import Publisher
@@ -238,6 +239,9 @@ class SandboxGui:
 
         with tabs.add_tab("Loop"):
             self.loop_stats = gui.add_markdown("")
+
+        with tabs.add_tab("Link"):  # the simulated link and the phantom (issue #15)
+            self.link = LinkTab(gui, self.gate, self.loop, robot, self.server)
 
     # ------------------------------------------------------------------ callbacks
 

@@ -56,6 +56,7 @@ class PanelView(Protocol):
     escape: Any  # StallEscape
     limits: Any  # LimitsTab
     inbound: Any  # InboundGate or None
+    link: Any  # LinkTab: the simulated link's tab and the phantom
     last_edit: dict[str, float]
     plots: dict[str, Any]
     plot_specs: dict[str, Any]  # key -> PlotSpec of each plot
@@ -149,6 +150,7 @@ class Publisher:
         self._watch_stall(snap)
         with gui.server.atomic():
             gui.scene.update(snap, gui.shown)
+        gui.link.frame(gui.shown)  # the predictive display's phantom (app/link)
         if snap.result is not None:
             self._trail.append(snap.result.p_world_ee)
         if now - self._last_plot >= 0.1:

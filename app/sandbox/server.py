@@ -22,6 +22,8 @@ from space_teleop.planner.model import RobotModel
 from space_teleop.planner.types import PlannerSettings
 
 from ..errors import AppError, PortInUse
+from ..link.model import LinkSettings
+from ..link.options import add_link_options, link_given, link_settings
 from ..loop.control import ControlLoop
 from ..loop.process import MAX_RESTARTS, LoopProcess
 from ..loop.robot import PlannerFactory
@@ -81,6 +83,7 @@ class Sandbox:
         fast_start: bool = False,
         max_restarts: int = MAX_RESTARTS,
         verbose: bool = False,
+        link: LinkSettings | None = None,
     ) -> None:
         if not (0 < publish_rate <= 120):
             raise AppError(f"publish rate must be in (0, 120] Hz, got {publish_rate}")
@@ -101,7 +104,21 @@ class Sandbox:
             raise AppError(f"unknown algorithm '{algorithm}' (known: {', '.join(names)})")
         settings = PlannerSettings(solver=algorithm)
         self.loop: ControlLoop | LoopProcess
-        if isolate:
+        if link is not None:  # a simulated link (issue #15): app/link/live.py
+            if not isolate:
+                raise AppError("a simulated link needs the loop in its own process")
+            from ..link.live import LinkedLoop
+
+            self.loop = LinkedLoop(
+                self.robot,
+                link,
+                rate=rate,
+                settings=settings,
+                planner_factory=planner_factory,
+                fast_start=fast_start,
+                max_restarts=max_restarts,
+            )
+        elif isolate:
             self.loop = LoopProcess(
                 self.robot,
                 rate=rate,
@@ -208,6 +225,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help=f"restarts of a control loop process that died before the server gives up "
         f"and exits with status {EXIT_LOOP_FAILED} (default {MAX_RESTARTS})",
     )
+    add_link_options(parser)
 
 
 def stop_resource_tracker() -> None:
@@ -250,6 +268,7 @@ def run(args: argparse.Namespace) -> int:
         fast_start=True,
         max_restarts=args.max_restarts,
         verbose=False,
+        link=link_settings(args) if link_given(args) else None,
     )
     for signum in (signal.SIGTERM, signal.SIGHUP):
         signal.signal(signum, _raise_stop)

@@ -1,0 +1,187 @@
+"""The Link tab: the simulated communication link and the predictive display (issue #15).
+
+With a :class:`~..link.live.LinkedLoop` the tab has the uplink and downlink delay fields
+(0–10 s; a change applies to the packets sent after it), a preset dropdown with the
+preset's source, the commands in flight and the predicted-vs-received difference; the
+:class:`~.phantom.Phantom` is drawn at the predicted state whenever the link has a delay
+(the normal robot shows the delayed telemetry). With a plain loop (no link) the tab says
+how to start one.
+"""
+
+from __future__ import annotations
+
+import time
+from typing import Any
+
+import numpy as np
+
+from space_teleop.planner.model import RobotModel
+
+from ..link.live import InFlight, LinkedLoop
+from ..link.model import MAX_DELAY_S, PRESET_NAMES, LinkSettings, preset
+from .gate import ClientGate
+from .phantom import Phantom
+from .scene import Shown
+
+CUSTOM = "custom"
+NO_LINK = (
+    "No simulated link: commands reach the robot at its next tick and the robot is shown "
+    "as it is. Start the sandbox with `--delay S` (round trip), `--delay-up S` / "
+    "`--delay-down S` or `--link-preset NAME` to simulate one."
+)
+EXPLAIN = (
+    "Commands travel the **uplink**, telemetry the **downlink**; the robot's 1 kHz loop "
+    "runs unaffected. The solid robot is the **telemetry** (as old as the downlink "
+    "delay); the translucent green one is the **phantom**: the same law run ahead from "
+    "the last telemetry on the commands still in flight, the state the robot will have "
+    "when a command sent now arrives."
+)
+
+
+def preset_of(settings: LinkSettings) -> str:
+    """The preset whose even split the settings are (else ``custom``)."""
+    for name in PRESET_NAMES:
+        half = preset(name).round_trip_s / 2.0
+        if abs(settings.up.delay_s - half) < 1e-9 and abs(settings.down.delay_s - half) < 1e-9:
+            return name
+    return CUSTOM
+
+
+def link_text(settings: LinkSettings) -> str:
+    s = settings
+    line = (
+        f"uplink **{s.up.delay_s:.2f} s** · downlink **{s.down.delay_s:.2f} s** · "
+        f"round trip **{s.round_trip_s:.2f} s**"
+    )
+    if not s.ideal:
+        line += (
+            f" · jitter ≤ {s.up.jitter_s:.2f} s · drops {100 * s.up.drop_rate:.1f} % "
+            f"(seed {s.seed})"
+        )
+    return line
+
+
+def in_flight_text(rows: list[InFlight]) -> str:
+    if not rows:
+        return "**Commands in flight:** none"
+    shown = ", ".join(f"{r.name} (#{r.id}, in {r.arrives_in_s:.2f} s)" for r in rows[:8])
+    more = f" … and {len(rows) - 8} more" if len(rows) > 8 else ""
+    return f"**Commands in flight ({len(rows)}):** {shown}{more}"
+
+
+def difference_text(difference: Any, tick_gap_s: float | None) -> str:
+    if difference is None:
+        return "**Predicted vs received:** no telemetry yet"
+    text = (
+        f"**Predicted vs received:** end effector **{1e3 * difference.ee_position_m:.1f} mm**,"
+        f" attitude **{np.rad2deg(difference.ee_attitude_rad):.2f}°** · base attitude "
+        f"{np.rad2deg(difference.base_attitude_rad):.2f}°"
+    )
+    if tick_gap_s is not None:
+        text += f" (phantom {tick_gap_s:.2f} s ahead of the telemetry)"
+    return text
+
+
+class LinkTab:
+    """Builds the tab in the current GUI container; :meth:`frame` (every publish)
+    draws the phantom, :meth:`refresh` (4 Hz) the text."""
+
+    def __init__(
+        self, gui: Any, gate: ClientGate, loop: Any, robot: RobotModel, server: Any
+    ) -> None:
+        self.gate, self.loop, self.robot = gate, loop, robot
+        self.linked = isinstance(loop, LinkedLoop)
+        self.phantom: Phantom | None = None
+        self._last_text = 0.0
+        if not self.linked:
+            self.status = gui.add_markdown(NO_LINK)
+            return
+        gui.add_markdown(EXPLAIN)
+        s = loop.settings_link
+        self.status = gui.add_markdown(link_text(s))
+        self.up = gui.add_number(
+            "Uplink delay [s]", round(s.up.delay_s, 3), min=0.0, max=MAX_DELAY_S, step=0.05
+        )
+        self.down = gui.add_number(
+            "Downlink delay [s]", round(s.down.delay_s, 3), min=0.0, max=MAX_DELAY_S, step=0.05
+        )
+        self.preset = gui.add_dropdown(
+            "Preset", (CUSTOM, *PRESET_NAMES), initial_value=preset_of(s)
+        )
+        self.source = gui.add_markdown(self._source_text(self.preset.value))
+        self.flight = gui.add_markdown(in_flight_text([]))
+        self.difference = gui.add_markdown(difference_text(None, None))
+        gate.on(self.up, lambda event: self._on_delay(event, up=True))
+        gate.on(self.down, lambda event: self._on_delay(event, up=False))
+        gate.on(self.preset, self._on_preset)
+        self.phantom = Phantom(server, robot)
+
+    # ------------------------------------------------------------------ callbacks
+
+    @staticmethod
+    def _source_text(name: str) -> str:
+        if name == CUSTOM:
+            return "Preset: custom delays"
+        p = preset(name)
+        return f"Source ({p.round_trip_s:g} s round trip): {p.source}"
+
+    def _show_settings(self) -> None:
+        s = self.loop.settings_link
+        self.up.value = round(s.up.delay_s, 3)
+        self.down.value = round(s.down.delay_s, 3)
+        name = preset_of(s)
+        if self.preset.value != name:
+            self.preset.value = name
+        self.source.content = self._source_text(name)
+        self.status.content = link_text(s)
+
+    def _on_delay(self, event: Any, up: bool) -> None:
+        if self.gate.spectator(event):
+            self._show_settings()
+            return
+        handle = self.up if up else self.down
+        value = handle.value
+        kwargs = {"up_s": value} if up else {"down_s": value}
+        self.gate.command(event, self.loop.set_delays, **kwargs)
+        self._show_settings()  # the accepted value (a refused one reverts)
+
+    def _on_preset(self, event: Any) -> None:
+        name = self.preset.value
+        if self.gate.spectator(event) or name == CUSTOM:
+            self._show_settings()
+            return
+        half = preset(name).round_trip_s / 2.0
+        self.gate.command(event, self.loop.set_delays, up_s=half, down_s=half)
+        self._show_settings()
+
+    # ------------------------------------------------------------------ frames
+
+    @property
+    def active(self) -> bool:
+        """The phantom is drawn: a link with a delay (or jitter, drops)."""
+        return self.linked and not self.loop.ideal
+
+    def frame(self, shown: Shown) -> None:
+        """Every publish: predict and pose the phantom (hidden with an ideal link)."""
+        if self.phantom is None:
+            return
+        active = self.active
+        if active:
+            self.phantom.pose(self.loop.predict().q)
+        self.phantom.show(active, shown)
+        now = time.monotonic()
+        if now - self._last_text >= 0.25:
+            self._last_text = now
+            self.refresh(shown)
+
+    def refresh(self, shown: Shown) -> None:
+        loop = self.loop
+        shown.set("link_status", self.status, "content", link_text(loop.settings_link))
+        shown.set("link_flight", self.flight, "content", in_flight_text(loop.in_flight()))
+        gap = None
+        telemetry = loop.telemetry
+        if telemetry is not None and loop.predicted_tick >= 0:
+            gap = (loop.predicted_tick - telemetry.tick) * loop.dt
+        diff = loop.difference() if self.active else None
+        text = difference_text(diff, gap) if self.active else "Phantom: off (no delay)"
+        shown.set("link_difference", self.difference, "content", text)
