@@ -166,6 +166,7 @@ class LinkedLoop(LoopProcess):
         self._raw: Telemetry | None = None  # newest telemetry sent by the robot
         self._raw_wall = 0.0  # [s, monotonic] when it was made
         self._shown: Telemetry | None = None  # newest telemetry arrived
+        self._initial: Snapshot | None = None  # shown until the first telemetry arrives
         self._unacked: deque[tuple[SentCommand, ChannelSettings]] = deque()
         self.record = False  # keep every telemetry shown in received_log (tests)
         self.received_log: deque[tuple[float, Telemetry]] = deque(maxlen=100_000)
@@ -261,7 +262,9 @@ class LinkedLoop(LoopProcess):
         shown = self._deliver()
         if shown is not None:
             return shown.snapshot
-        return super().snapshot  # the ready state, until the first telemetry arrives
+        if self._initial is not None:  # the ready state, until the first telemetry arrives
+            return self._initial
+        return super().snapshot
 
     @property
     def telemetry(self) -> Telemetry | None:
@@ -273,6 +276,7 @@ class LinkedLoop(LoopProcess):
         with self._link_lock:
             raw = self._raw
             if raw is None:
+                self._initial = self._snapshot  # the state at start (not the robot's later)
                 child.send_command(Command("go", (snap, 0, 0)))
                 return
             tick = max(raw.tick, round(self.now_s() / self.dt))
