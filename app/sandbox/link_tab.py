@@ -176,7 +176,13 @@ class LinkTab:
 
     def refresh(self, shown: Shown) -> None:
         loop = self.loop
-        shown.set("link_status", self.status, "content", link_text(loop.settings_link))
+        s = loop.settings_link  # the fields follow the link (also when set from code)
+        shown.set("link_status", self.status, "content", link_text(s))
+        shown.set("link_up", self.up, "value", round(s.up.delay_s, 3), 1e-4)
+        shown.set("link_down", self.down, "value", round(s.down.delay_s, 3), 1e-4)
+        name = preset_of(s)
+        shown.set("link_preset", self.preset, "value", name)
+        shown.set("link_source", self.source, "content", self._source_text(name))
         shown.set("link_flight", self.flight, "content", in_flight_text(loop.in_flight()))
         gap = None
         telemetry = loop.telemetry

@@ -16,7 +16,7 @@ from space_teleop.planner.model import RobotModel
 
 from .scene import Shown, UrdfPoser, arm_only_urdf, base_wxyz
 
-PHANTOM_COLOR = (0.3, 1.0, 0.55, 0.4)  # translucent green (the ghost is blue)
+PHANTOM_COLOR = (0.3, 1.0, 0.55, 0.55)  # translucent green (the ghost is blue)
 
 
 class Phantom:

@@ -1,0 +1,310 @@
+"""The simulated link in the live sandbox (issue #15): commands on the uplink, telemetry
+on the downlink, the phantom ahead of the telemetry, the Link tab, the command line.
+
+The sandbox has a 2 s round trip (1 s up, 1 s down) and the real planner, at 250 Hz
+(as the browser tests: these check function; the loop's timing is bench loop's).
+Two clocks are checked: the robot's (ticks: exact, the rule of app/link/predictor.py)
+and the wall clock (stated tolerances: ± 2 publish periods of 30 Hz for the telemetry,
+0.2 s for the phantom's first frame on this shared machine).
+"""
+
+from __future__ import annotations
+
+import io
+import time
+from collections.abc import Callable, Iterator
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from space_teleop.app.cli import build_parser
+from space_teleop.app.errors import AppError
+from space_teleop.app.link.live import LinkedLoop
+from space_teleop.app.link.model import LinkSettings
+from space_teleop.app.link.options import link_given, link_settings
+from space_teleop.app.link.predictor import due_tick
+from space_teleop.app.sandbox import Sandbox
+from space_teleop.app.sandbox.net import free_port
+from space_teleop.planner.model import RobotModel
+
+RATE = 250.0  # [Hz]
+UP, DOWN = 1.0, 1.0  # [s]
+PUBLISH = 1.0 / 30.0  # [s] publish period
+SCREENSHOT = Path(__file__).resolve().parents[1] / "static" / "screenshot-link.png"
+
+
+def wait_for(condition: Callable[[], bool], timeout: float = 10.0, what: str = "") -> None:
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        if condition():
+            return
+        time.sleep(0.005)
+    raise AssertionError(f"timed out after {timeout} s waiting for {what or condition}")
+
+
+@pytest.fixture(scope="module")
+def sandbox(space_robot: RobotModel) -> Iterator[Sandbox]:
+    link = LinkSettings.from_options(delay_up=UP, delay_down=DOWN)
+    sb = Sandbox(space_robot, port=free_port(), rate=RATE, link=link)
+    sb.start()
+    assert sb.gui is not None
+    wait_for(lambda: sb.gui.link.phantom.q is not None, 30.0, "the first phantom frame")
+    wait_for(lambda: sb.loop.telemetry is not None, 10.0, "the first telemetry")
+    yield sb
+    sb.stop()
+
+
+def loop_of(sb: Sandbox) -> LinkedLoop:
+    assert isinstance(sb.loop, LinkedLoop)
+    return sb.loop
+
+
+def settle(sb: Sandbox) -> None:
+    """Nothing in flight and the telemetry at rest (the previous test's commands done)."""
+    loop = loop_of(sb)
+    wait_for(lambda: not loop.in_flight(), 10.0, "no command in flight")
+    wait_for(lambda: np.abs(loop.snapshot.dtheta).max() < 1e-4, 30.0, "the telemetry robot at rest")
+
+
+def test_phantom_moves_at_once_the_telemetry_robot_one_round_trip_later(sandbox: Sandbox) -> None:
+    loop, tab = loop_of(sandbox), sandbox.gui.link
+    settle(sandbox)
+    loop.record = True
+    q_shown, q_phantom = loop.snapshot.q.copy(), tab.phantom.q.copy()
+    target = loop.snapshot.targets.p_world_ee.copy()
+    target[2] -= 0.08
+    t0 = time.monotonic()
+    loop.update_targets(p_world_ee=target)  # what the panel's numeric entry calls
+    sent = loop.predictor._pending[-1]
+    moved: dict[str, float] = {}
+
+    def watch() -> bool:
+        now = time.monotonic() - t0
+        if "phantom" not in moved and np.abs(tab.phantom.q[7:] - q_phantom[7:]).max() > 1e-6:
+            moved["phantom"] = now
+        if "telemetry" not in moved and np.abs(loop.snapshot.q[7:] - q_shown[7:]).max() > 1e-6:
+            moved["telemetry"] = now
+        return len(moved) == 2
+
+    wait_for(watch, 10.0, "phantom and telemetry robot to move")
+    loop.record = False
+    assert moved["phantom"] < 0.2, moved  # a publish frame or two (30 Hz), loaded machine
+    round_trip = UP + DOWN
+    assert abs(moved["telemetry"] - round_trip) <= 2 * PUBLISH + 0.02, moved
+    # Robot clock: taken at its due tick, first shown in the telemetry right after it.
+    due = due_tick(sent.t_sent_s + UP, loop.dt)
+    log = [t for _, t in loop.received_log]
+    before = [t for t in log if t.last_command_id < sent.id]
+    after = [t for t in log if t.last_command_id >= sent.id]
+    assert before and after
+    assert before[-1].tick <= due and after[0].tick >= due + 1
+    assert after[0].tick - due <= 2 * max(1, round(RATE / loop.snapshot_rate))
+    assert np.allclose(after[0].snapshot.targets.p_world_ee, target)
+    assert not np.allclose(before[-1].snapshot.targets.p_world_ee, target)
+    assert "Predicted vs received" in tab.difference.content
+
+
+def test_commands_arrive_in_order_and_solver_switch_and_reset_apply_at_arrival(
+    sandbox: Sandbox,
+) -> None:
+    loop = loop_of(sandbox)
+    settle(sandbox)
+    home = loop.predictor.phantom.q0
+    target = loop.snapshot.targets.p_world_ee.copy()
+    target[1] += 0.06
+    loop.record = True
+    loop.received_log.clear()
+    loop.update_targets(p_world_ee=target)
+    wait_for(lambda: loop.now_s() > loop.predictor._pending[-1].t_sent_s + 0.4, 5.0, "0.4 s")
+    loop.set_solver("rns-strict")
+    switch = loop.predictor._pending[-1]
+    wait_for(lambda: loop.now_s() > switch.t_sent_s + 0.3, 5.0, "0.3 s")
+    loop.reset()
+    reset = loop.predictor._pending[-1]
+    assert switch.command.name == "solver" and reset.command.name == "reset"
+    # The phantom has both at once (they are due within its 1 s look-ahead) ...
+    wait_for(lambda: loop.predicted.settings.solver == "rns-strict", 2.0, "the phantom's switch")
+    # ... the telemetry only one round trip after each was sent.
+    assert loop.snapshot.settings.solver == "hybrid"
+    wait_for(lambda: loop.telemetry.last_command_id >= reset.id, 10.0, "the reset's telemetry")
+    wait_for(lambda: len(loop.in_flight()) == 0, 5.0, "nothing in flight")
+    loop.record = False
+    log = [t for _, t in loop.received_log]
+    ids = [t.last_command_id for t in log]
+    assert ids == sorted(ids)  # taken in order
+    ticks = [t.tick for t in log]
+    assert ticks == sorted(ticks)
+    every = 2 * max(1, round(RATE / loop.snapshot_rate))
+    home_target = loop.predictor.phantom._initial_targets.p_world_ee  # the robot's too
+    for command, applied in (
+        (switch, lambda t: t.snapshot.settings.solver == "rns-strict"),
+        (reset, lambda t: np.allclose(t.snapshot.targets.p_world_ee, home_target)),
+    ):
+        due = due_tick(command.t_sent_s + UP, loop.dt)
+        first = next(t for t in log if t.last_command_id >= command.id)
+        assert due + 1 <= first.tick <= due + every, (command.command.name, due, first.tick)
+        assert applied(first), command.command.name
+        assert not any(applied(t) for t in log if t.last_command_id < command.id)
+    after_reset = next(t for t in log if t.last_command_id >= reset.id)
+    assert np.abs(after_reset.snapshot.q[7:] - home[7:]).max() < 1e-3  # back home
+    loop.set_solver("hybrid")
+    wait_for(lambda: loop.snapshot.settings.solver == "hybrid", 10.0, "hybrid again")
+
+
+def test_a_delay_change_applies_to_packets_sent_after_it(sandbox: Sandbox) -> None:
+    loop = loop_of(sandbox)
+    settle(sandbox)
+    loop.record = True
+    loop.received_log.clear()
+    try:
+        loop.update_settings(ee_gain=1.1)
+        slow = loop.predictor._pending[-1]
+        loop.set_delays(up_s=0.3)
+        loop.update_settings(ee_gain=1.2)
+        fast = loop.predictor._pending[-1]
+        assert [c.id for c in loop.in_flight()] == [slow.id, fast.id]
+        wait_for(lambda: loop.telemetry.last_command_id >= fast.id, 10.0, "both taken")
+    finally:
+        loop.set_delays(up_s=UP)
+        loop.record = False
+    log = [t for _, t in loop.received_log]
+    first_slow = next(t for t in log if t.last_command_id >= slow.id)
+    # The uplink keeps order: the later packet (0.3 s) waits for the earlier one (1 s).
+    assert first_slow.last_command_id == fast.id
+    due_slow = due_tick(slow.t_sent_s + UP, loop.dt)
+    assert due_slow + 1 <= first_slow.tick <= due_slow + 4
+    assert first_slow.snapshot.settings.ee_gain == pytest.approx(1.2)
+    loop.update_settings(ee_gain=1.0)
+
+
+def test_link_tab_fields_and_preset(sandbox: Sandbox) -> None:
+    tab = sandbox.gui.link
+    assert tab.linked and tab.active and tab.phantom.visible
+    wait_for(lambda: "uplink **1.00 s**" in tab.status.content, 2.0, "the link's line")
+    loop = loop_of(sandbox)
+    try:
+        loop.set_delays(up_s=0.3, down_s=0.3)
+        wait_for(lambda: tab.preset.value == "LEO via GEO relay (0.6 s)", 2.0, "the preset")
+        assert "ARTEMIS" in tab.source.content and tab.up.value == pytest.approx(0.3)
+        loop.set_delays(up_s=0.0, down_s=0.0)  # no delay: the phantom goes
+        wait_for(lambda: not tab.phantom.visible, 5.0, "the phantom hidden")
+        with pytest.raises(AppError, match="delay"):
+            loop.set_delays(up_s=10.5)
+    finally:
+        loop.set_delays(up_s=UP, down_s=DOWN)
+    wait_for(lambda: tab.phantom.visible, 5.0, "the phantom back")
+
+
+def test_sandbox_without_link_has_no_phantom(space_robot: RobotModel) -> None:
+    from fake_planner import fake_factory
+
+    sb = Sandbox(space_robot, port=free_port(), planner_factory=fake_factory).start()
+    try:
+        assert not isinstance(sb.loop, LinkedLoop)
+        assert sb.gui.link.phantom is None and not sb.gui.link.active
+        assert "No simulated link" in sb.gui.link.status.content
+    finally:
+        sb.stop()
+    with pytest.raises(AppError, match="own process"):
+        Sandbox(space_robot, isolate=False, link=LinkSettings(), planner_factory=fake_factory)
+
+
+def test_command_line_link_options() -> None:
+    parser = build_parser()
+    plain = parser.parse_args(["serve"])
+    assert not link_given(plain)
+    args = parser.parse_args(["serve", "--delay-up", "1", "--delay-down", "1.5"])
+    assert link_given(args)
+    s = link_settings(args)
+    assert (s.up.delay_s, s.down.delay_s) == (1.0, 1.5)
+    assert link_given(parser.parse_args(["serve", "--delay", "0"]))  # a live-editable link
+    s = link_settings(parser.parse_args(["serve", "--link-preset", "ETS-VII (7 s)"]))
+    assert s.up.delay_s == s.down.delay_s == 3.5
+    helptext = parser._subparsers._group_actions[0].choices["serve"].format_help()
+    for flag in ("--delay", "--delay-up", "--delay-down", "--link-preset", "--jitter"):
+        assert flag in helptext
+
+
+# ----------------------------------------------------------------------------- browser
+
+
+def test_browser_link_tab_and_phantom_ahead_of_the_telemetry(sandbox: Sandbox) -> None:
+    """Headless Chromium, 2 s round trip: the Link tab is there with its lines, the
+    phantom is drawn and moves on screen while the telemetry robot has not moved; the
+    screenshot with both apart goes to static/screenshot-link.png.
+
+    A screenshot of the software renderer takes 1–3 s on this loaded machine, longer
+    than the round trip leaves: so when the command is sent the downlink delay is raised
+    to 8 s for what is sent from then on (the telemetry robot's motion, due 1 s later,
+    is then shown only 9 s later) and set back after the screenshots. The timing at 2 s
+    is test_phantom_moves_at_once_the_telemetry_robot_one_round_trip_later's."""
+    import playwright.sync_api as playwright_sync
+    from PIL import Image
+
+    from space_teleop.app.bench.browser import CHROMIUM, CHROMIUM_ARGS
+
+    loop, tab = loop_of(sandbox), sandbox.gui.link
+    settle(sandbox)
+    with playwright_sync.sync_playwright() as pw:
+        browser = pw.chromium.launch(executable_path=CHROMIUM, args=CHROMIUM_ARGS)
+        try:
+            page = browser.new_page(viewport={"width": 1280, "height": 720})
+            page.goto(sandbox.url)
+            page.get_by_text("Role: driver").wait_for(timeout=30_000)
+            page.get_by_role("tab", name="Link").click(no_wait_after=True)
+            page.get_by_text("round trip 2.00 s").first.wait_for(timeout=10_000)
+            page.get_by_text("Commands in flight").first.wait_for(timeout=10_000)
+            page.get_by_text("Predicted vs received").first.wait_for(timeout=10_000)
+            assert page.get_by_text("Uplink delay [s]").count() >= 1
+            close = page.locator(".mantine-Notification-closeButton")
+            for i in range(close.count()):
+                close.nth(i).click()
+
+            def shot() -> tuple[np.ndarray, bytes]:
+                png = page.screenshot()
+                return np.asarray(Image.open(io.BytesIO(png)).convert("RGB")).astype(int), png
+
+            time.sleep(1.0)  # the software renderer's first frames
+            still, _ = shot()
+            q_shown = loop.snapshot.q.copy()
+            target = loop.snapshot.targets.p_world_ee + (0.0, -0.25, 0.15)
+            loop.set_delays(down_s=8.0)
+            t0 = time.monotonic()
+            loop.update_targets(p_world_ee=target)
+            wait_for(
+                lambda: np.abs(tab.phantom.q[7:] - q_shown[7:]).max() > 1e-3,
+                0.3,
+                "the phantom to move",
+            )
+            wait_for(lambda: time.monotonic() - t0 > 2.5, 3.0, "2.5 s of the phantom's motion")
+            phantom_moved = np.abs(tab.phantom.q[7:] - q_shown[7:]).max()
+            ahead, png = shot()
+            telemetry_moved = np.abs(loop.snapshot.q[7:] - q_shown[7:]).max()
+            assert telemetry_moved < 1e-9, "the telemetry robot moved before its telemetry came"
+            assert phantom_moved > 0.05, f"the phantom moved only {phantom_moved:.3f} rad"
+            changed = int((np.abs(ahead - still).max(axis=2) > 40).sum())
+            assert changed > 1500, f"only {changed} pixels changed: the phantom is not drawn"
+            loop.set_delays(down_s=DOWN)
+            wait_for(
+                lambda: np.abs(loop.snapshot.q[7:] - q_shown[7:]).max() > 0.01,
+                15.0,
+                "the telemetry robot to follow",
+            )
+            # The picture: at 2 s round trip, back to the start, both moving, apart.
+            wait_for(lambda: not loop.in_flight(), 10.0, "no command in flight")
+            page.get_by_text("round trip 2.00 s").first.wait_for(timeout=10_000)
+            loop.update_targets(p_world_ee=target - (0.0, -0.25, 0.15))
+
+            def apart() -> float:
+                return float(np.abs(tab.phantom.q[7:] - loop.snapshot.q[7:]).max())
+
+            wait_for(lambda: apart() > 0.1 and not loop.in_flight(), 10.0, "both moving")
+            _, png = shot()
+            assert apart() > 0.05, "phantom and telemetry robot met during the screenshot"
+            SCREENSHOT.parent.mkdir(exist_ok=True)
+            SCREENSHOT.write_bytes(png)
+            loop.set_motion(None)
+        finally:
+            loop.set_delays(down_s=DOWN)
+            browser.close()
