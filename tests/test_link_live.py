@@ -23,7 +23,7 @@ from space_teleop.app.errors import AppError
 from space_teleop.app.link.live import LinkedLoop
 from space_teleop.app.link.model import LinkSettings
 from space_teleop.app.link.options import link_given, link_settings
-from space_teleop.app.link.predictor import due_tick
+from space_teleop.app.link.predictor import PoseReader, due_tick
 from space_teleop.app.sandbox import Sandbox
 from space_teleop.app.sandbox.net import free_port
 from space_teleop.planner.model import RobotModel
@@ -296,15 +296,49 @@ def test_browser_link_tab_and_phantom_ahead_of_the_telemetry(sandbox: Sandbox) -
             page.get_by_text("round trip 2.00 s").first.wait_for(timeout=10_000)
             loop.update_targets(p_world_ee=target - (0.0, -0.25, 0.15))
 
-            def apart() -> float:
-                return float(np.abs(tab.phantom.q[7:] - loop.snapshot.q[7:]).max())
+            poses = PoseReader(sandbox.robot)
 
-            wait_for(lambda: apart() > 0.1 and not loop.in_flight(), 10.0, "both moving")
+            def apart() -> float:  # [m] end effector, phantom to telemetry robot
+                return poses.difference(tab.phantom.q, loop.snapshot.q).ee_position_m
+
+            # 2 s apart on the 0.12 m, 12 s circle: a 0.12 m chord once both move.
+            wait_for(lambda: apart() > 0.08 and not loop.in_flight(), 10.0, "both moving")
+            client = next(iter(sandbox.server.get_clients().values()))
+            ee = loop.snapshot.result.p_world_ee  # the picture: closer, on the arm
+            client.camera.look_at = ee + (-0.5, 0.0, -0.1)
+            client.camera.position = ee + (-1.2, -2.6, 1.3)
+            time.sleep(0.5)
             _, png = shot()
-            assert apart() > 0.05, "phantom and telemetry robot met during the screenshot"
+            # The phantom as drawn lags a little when the renderer loads the machine.
+            assert apart() > 0.02, f"phantom and telemetry robot met ({apart():.3f} m)"
             SCREENSHOT.parent.mkdir(exist_ok=True)
             SCREENSHOT.write_bytes(png)
             loop.set_motion(None)
         finally:
             loop.set_delays(down_s=DOWN)
             browser.close()
+
+
+def test_a_restarted_loop_process_keeps_the_clock_and_takes_what_was_in_flight(
+    space_robot: RobotModel,
+) -> None:
+    """The loop process is killed with a command in flight: the new one continues the
+    robot's clock and takes the command (sent again, as it was not acknowledged)."""
+    from fake_planner import fake_factory
+
+    link = LinkSettings.from_options(delay_up=0.5, delay_down=0.2)
+    loop = LinkedLoop(space_robot, link, rate=RATE, planner_factory=fake_factory)
+    loop.start()
+    try:
+        wait_for(lambda: loop.telemetry is not None and loop.telemetry.tick > 50, 10.0, "ticks")
+        loop.update_settings(ee_gain=1.3)
+        sent = loop.predictor._pending[-1]
+        before = loop._raw.tick
+        loop._active.process.kill()
+        wait_for(lambda: loop.restarts == 1, 20.0, "the restart")
+        wait_for(lambda: loop.telemetry.last_command_id >= sent.id, 20.0, "the command taken")
+        shown = loop.telemetry
+        assert shown.snapshot.settings.ee_gain == pytest.approx(1.3)
+        assert shown.tick > before  # the clock went on (no restart at tick 0)
+    finally:
+        loop.stop()
