@@ -252,8 +252,14 @@ def test_browser_link_tab_and_phantom_ahead_of_the_telemetry(sandbox: Sandbox) -
             page = browser.new_page(viewport={"width": 1280, "height": 720})
             page.goto(sandbox.url)
             page.get_by_text("Role: driver").wait_for(timeout=30_000)
-            page.get_by_role("tab", name="Link").click(no_wait_after=True)
-            page.get_by_text("round trip 2.00 s").first.wait_for(timeout=10_000)
+            for attempt in range(4):  # a click while the panel still lays out can be lost
+                page.get_by_role("tab", name="Link").click(no_wait_after=True)
+                try:
+                    page.get_by_text("round trip 2.00 s").first.wait_for(timeout=5_000)
+                    break
+                except playwright_sync.TimeoutError:
+                    if attempt == 3:
+                        raise
             page.get_by_text("Commands in flight").first.wait_for(timeout=10_000)
             page.get_by_text("Predicted vs received").first.wait_for(timeout=10_000)
             assert page.get_by_text("Uplink delay [s]").count() >= 1
