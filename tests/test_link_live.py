@@ -348,3 +348,30 @@ def test_a_restarted_loop_process_keeps_the_clock_and_takes_what_was_in_flight(
         assert shown.tick > before  # the clock went on (no restart at tick 0)
     finally:
         loop.stop()
+
+
+def test_fast_start_keeps_the_link_clock_through_the_handover(space_robot: RobotModel) -> None:
+    """``serve``'s fast start: an interpreted loop at 250 Hz first (when it wins the race
+    with the warm cache), then the compiled one at 1 kHz. The link clock counts 1 ms ticks
+    in both (the interpreted loop advances it by 4 per step): commands sent before and
+    after the switch are taken, the clock never goes back and keeps pace with wall time."""
+    link = LinkSettings.from_options(delay_up=0.3, delay_down=0.3)
+    loop = LinkedLoop(space_robot, link, rate=1000.0, fast_start=True)
+    loop.start()
+    try:
+        loop.record = True
+        loop.update_settings(ee_gain=1.3)
+        first = loop.predictor._pending[-1]
+        wait_for(lambda: loop.compiled, 120.0, "the compiled planner")
+        loop.update_settings(ee_gain=1.4)
+        second = loop.predictor._pending[-1]
+        wait_for(lambda: loop.telemetry.last_command_id >= second.id, 10.0, "both taken")
+        log = [t for _, t in loop.received_log]
+        assert [t.tick for t in log] == sorted(t.tick for t in log)
+        gains = [t.snapshot.settings.ee_gain for t in log if t.last_command_id >= first.id]
+        assert gains[0] == pytest.approx(1.3) and gains[-1] == pytest.approx(1.4)
+        assert loop.snapshot.settings.ee_gain == pytest.approx(1.4)
+        # The clock keeps pace: the newest telemetry sent is at most 0.1 s from now.
+        assert abs(loop._raw.tick * loop.dt - loop.now_s()) < 0.1
+    finally:
+        loop.stop()

@@ -60,9 +60,14 @@ class RobotLink:
     :meth:`before_tick` (the arrivals for the next tick).
     """
 
-    def __init__(self, loop: ControlLoop, seed: int) -> None:
+    def __init__(self, loop: ControlLoop, seed: int, clock_dt: float | None = None) -> None:
         self.loop = loop
-        self.dt = loop.dt
+        # The clock counts ticks of clock_dt (the server's loop period); a loop at a
+        # lower rate (the interpreted one of a fast start) advances it by dt/clock_dt.
+        self.dt = loop.dt if clock_dt is None else float(clock_dt)  # [s]
+        self._per_step = loop.dt / self.dt
+        self._whole = abs(self._per_step - round(self._per_step)) < 1e-9
+        self._steps = 0.0  # clock ticks as a float (a non-integer ratio)
         self.end = RobotEnd(loop)
         up_seed = np.random.SeedSequence(int(seed)).spawn(2)[0]  # Link's uplink stream
         self.uplink = Channel(ChannelSettings(), np.random.default_rng(up_seed))
@@ -73,6 +78,7 @@ class RobotLink:
     def start(self, tick: int, last_command_id: int) -> None:
         """Continue another loop process's clock and acknowledgements (a restart)."""
         self.tick = int(tick)
+        self._steps = float(self.tick)
         self.end.last_command_id = int(last_command_id)
         self._newest_id = max(self._newest_id, int(last_command_id))
 
@@ -90,7 +96,11 @@ class RobotLink:
 
     def after_tick(self) -> None:
         self.end.after_tick()
-        self.tick += 1
+        if self._whole:
+            self.tick += round(self._per_step)
+        else:
+            self._steps += self._per_step
+            self.tick = int(round(self._steps))
 
     def before_tick(self) -> None:
         for sent in self.uplink.deliver(tick_deadline(self.tick, self.dt)):

@@ -50,12 +50,15 @@ def child_main(
     snapshot_every: int,
     parent_pid: int,
     link_seed: int | None = None,
+    link_dt: float | None = None,
 ) -> None:
     """The loop process: build the loop, report ready, wait for ``go``, run, report.
 
     ``link_seed`` (not None): the robot's end of a simulated link
     (:class:`~..link.live.RobotLink`): commands come as ``link`` packets and are taken
-    at their arrival tick, telemetry replaces the snapshots.
+    at their arrival tick, telemetry replaces the snapshots; ``link_dt`` [s] is the link
+    clock's tick (the server's loop period: an interpreted loop at a lower rate advances
+    it by several ticks per step).
     """
     # Ctrl-C reaches the whole process group, a service manager may signal every
     # process: the server decides and stops us (we also go when it is gone).
@@ -74,7 +77,7 @@ def child_main(
     if link_seed is not None:
         from ..link.live import RobotLink
 
-        link = RobotLink(loop, link_seed)
+        link = RobotLink(loop, link_seed, link_dt)
     out.put(("ready", loop.snapshot))
     state = {"ticks": 0, "last_stats": time.perf_counter(), "why": ""}
 

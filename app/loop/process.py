@@ -77,7 +77,7 @@ class _Child:
         self.process = _CONTEXT.Process(
             target=child_main,
             args=(spec, kwargs, receive, self.out, realtime, snapshot_every, os.getpid()),
-            kwargs={"link_seed": owner.link_seed},
+            kwargs={"link_seed": owner.link_seed, "link_dt": owner.dt},
             name="space-teleop-loop" if compiled else "space-teleop-loop-interpreted",
             daemon=True,
         )
