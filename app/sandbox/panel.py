@@ -26,6 +26,7 @@ from ..loop.validation import solver_names
 from .escape import StallEscape
 from .gate import ClientGate, finite_vector, matrix_from_rpy_deg, near_target, rpy_deg
 from .limits_tab import LimitsTab
+from .link_tab import LinkTab
 from .number_field import NumberField
 from .phone import add_phone_layout
 from .planned import PlannedReach, real_search
@@ -241,6 +242,9 @@ class SandboxGui:
         with tabs.add_tab("Loop"):
             self.loop_stats = gui.add_markdown("")
         self.phone_layout = add_phone_layout(gui)  # the compact bottom sheet on phones
+
+        with tabs.add_tab("Link"):  # the simulated link and the phantom (issue #15)
+            self.link = LinkTab(gui, self.gate, self.loop, robot, self.server)
 
     # ------------------------------------------------------------------ callbacks
 
