@@ -50,3 +50,45 @@ def test_the_phone_window_is_the_band_above_the_sheet() -> None:
     left, right, bottom, top = phone_window(0.0)
     assert (left, right, top) == (-1.0, 1.0, 1.0)
     assert bottom == pytest.approx(-1.0 + 2.0 * SHEET_FRACTION)  # screen y of the sheet's top
+
+
+class _Camera:
+    def __init__(self, position: tuple[float, float, float]) -> None:
+        self.position, self.aspect, self.fov = np.array(position), 1.6, 1.0
+        self.up_direction = self.look_at = None
+        self.callbacks: list = []
+
+    def on_update(self, fn):
+        self.callbacks.append(fn)
+        return fn
+
+
+class _Client:
+    client_id = 7
+
+    def __init__(self, position: tuple[float, float, float]) -> None:
+        self.camera = _Camera(position)
+
+    def atomic(self):
+        import contextlib
+
+        return contextlib.nullcontext()
+
+
+@pytest.mark.parametrize(
+    ("first", "framed"),
+    [((3.0, -4.0, 2.0), True), ((3.0, 3.0, 3.0), True), ((2.3, -1.5, 0.5), False)],
+)
+def test_a_view_chosen_in_the_url_is_not_reframed(first, framed: bool) -> None:
+    """A first camera at the server's initial position or viser's built-in one (float32
+    round trip) is framed once; one elsewhere (the page's ?initialCameraPosition=…) is
+    left where it is."""
+    from space_teleop.app.sandbox.viewport import ViewportFraming
+
+    framing = ViewportFraming(None, np.array([3.0, -4.0, 2.0]))
+    client = _Client(tuple(np.float32(v) for v in first))
+    framing.attach(client)
+    before = client.camera.position.copy()
+    client.camera.callbacks[0](client.camera)
+    moved = not np.array_equal(np.asarray(client.camera.position), before)
+    assert moved is framed

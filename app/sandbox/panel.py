@@ -108,7 +108,7 @@ class SandboxGui:
         self._gone: set[int] = set()  # clients that left before their connect callback
         self.inbound: Any = None  # the InboundGate, once installed (its counters are shown)
         self.scene = Scene(server, robot, loop.snapshot)
-        self.framing = ViewportFraming(self.scene.home_points)
+        self.framing = ViewportFraming(self.scene.home_points, server.initial_camera.position)
         self.planned = PlannedReach(loop, real_search(robot, loop.rate, getattr(loop, "h0", None)))
         self.escape = StallEscape(self.planned)  # plans when the law stalls ("Escape stalls")
         self.scene.on_ee_edit = lambda: self.planned.cancel("the target was dragged")

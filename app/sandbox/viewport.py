@@ -11,7 +11,11 @@ solar panels so that their span recedes in depth.
 
 The browser reports its viewport (the camera's aspect) only after it connects, so the
 framing is applied once, at the client's first camera message; later the client's
-own orbiting is left alone.
+own orbiting is left alone. A page opened with a view of its own in the URL
+(``?initialCameraPosition=…``, which viser puts before the server's initial camera) is
+not reframed: its first camera message is neither at the server's initial position nor
+at viser's built-in one (:data:`VISER_DEFAULT_POSITION`, which a page reports when its
+first message leaves before the server's initial camera arrives).
 """
 
 from __future__ import annotations
@@ -34,6 +38,7 @@ PORTRAIT = 0.9  # aspect (width / height) below which the panel covers the botto
 LANDSCAPE_VIEW = np.array([-0.55, 0.72, -0.42])  # camera → robot, landscape
 PORTRAIT_VIEW = np.array([-0.78, 0.42, -0.46])  # panels recede in depth on a tall screen
 PHONE_VIEW = np.array([-0.2, 0.8, -0.6])  # camera → robot when fitting the meshes
+VISER_DEFAULT_POSITION = np.array([3.0, 3.0, 3.0])  # [m] viser 1.1's built-in first camera
 PHONE_MARGIN = 0.06  # of the half-width / half-height kept clear around the fitted robot
 
 
@@ -140,8 +145,12 @@ class ViewportFraming:
     """Frames each new client's camera once; ``points`` (k, 3) [m, world] are what a
     portrait view must show (the robot's mesh vertices), None: a sphere as landscape."""
 
-    def __init__(self, points: np.ndarray | None = None) -> None:
+    def __init__(
+        self, points: np.ndarray | None = None, initial_position: np.ndarray | None = None
+    ) -> None:
         self.points = None if points is None or len(points) == 0 else np.asarray(points)
+        # [m] where a client's camera starts unless its URL names a view (None: always frame)
+        self.initial_position = None if initial_position is None else np.array(initial_position)
         self._pending: set[int] = set()
         self._lock = threading.Lock()
 
@@ -156,10 +165,22 @@ class ViewportFraming:
                 if client.client_id not in self._pending:
                     return
                 self._pending.discard(client.client_id)
+            if not self.starts_at_initial(np.asarray(camera.position, dtype=float)):
+                return  # the page asked for its own view (URL parameters): keep it
             try:
                 self.frame(client, float(camera.aspect), float(camera.fov))
             except Exception as exc:  # the client may be gone already
                 log.debug("framing the camera failed: %r", exc)
+
+    def starts_at_initial(self, position: np.ndarray) -> bool:
+        """True if a first camera ``position`` [m] is the server's initial one or viser's
+        built-in one (to 1 mm: the browser sends it back in float32)."""
+        if self.initial_position is None:
+            return True
+        return any(
+            bool(np.allclose(position, p, atol=1e-3))
+            for p in (self.initial_position, VISER_DEFAULT_POSITION)
+        )
 
     def frame(self, client: Any, aspect: float, fov: float) -> None:
         """Point ``client``'s camera at the robot, in the part the panel leaves free."""
