@@ -198,7 +198,7 @@ def test_browser_renders_the_panda(panda_on_bus):
     (not the bus's) changes thousands of pixels: the Panda is drawn. The view is README's
     Panda screenshot."""
     import playwright.sync_api as playwright_sync
-    from test_browser import SCREENSHOT, open_tab, wait_for
+    from test_browser import SCREENSHOT, dismiss_notifications, open_tab, wait_for
 
     from space_teleop.app.bench.browser import CHROMIUM, CHROMIUM_ARGS
     from space_teleop.app.sandbox import Sandbox
@@ -216,9 +216,7 @@ def test_browser_renders_the_panda(panda_on_bus):
                 wait_for(lambda: len(sandbox.server.get_clients()) >= 1, 30.0, "a client")
                 page.get_by_text("Role: driver").wait_for(timeout=30_000)
                 open_tab(page, "Control")
-                close = page.locator(".mantine-Notification-closeButton")
-                for i in range(close.count()):
-                    close.nth(i).click()
+                dismiss_notifications(page)
                 assert sandbox.gui is not None
                 # viser's ViserUrdf keeps its mesh handles in _meshes (a private name of
                 # the pinned minor); the arm's are below its links, named panda_*.

@@ -6,6 +6,7 @@ is only the input device, as it is for a person.
 
 from __future__ import annotations
 
+import contextlib
 import io
 import time
 from collections.abc import Callable, Iterator
@@ -75,9 +76,7 @@ def test_robot_renders(sandbox: Sandbox, page) -> None:
     from PIL import Image, ImageChops
 
     open_tab(page, "Control")
-    close = page.locator(".mantine-Notification-closeButton")  # "software WebGL" notice
-    for i in range(close.count()):
-        close.nth(i).click()
+    dismiss_notifications(page)  # the "software WebGL" notice
     time.sleep(1.5)  # a few frames of the software renderer
     with_robot = page.screenshot()
     SCREENSHOT.parent.mkdir(exist_ok=True)
@@ -110,7 +109,7 @@ def test_screenshots_frame_the_robot_in_dark_space(
     try:
         other.goto(sandbox.url)
         other.get_by_text("Role: driver").wait_for(timeout=60_000)  # 33 s seen at load 9
-        _dismiss_notifications(other)
+        dismiss_notifications(other)
         time.sleep(2.5)  # the framing follows the first camera message; a few frames
         png = other.screenshot()
     finally:
@@ -165,7 +164,7 @@ def test_phone_layout_shows_the_whole_robot_above_a_compact_panel(
     try:
         other.goto(sandbox.url)
         other.get_by_text("Role: driver").wait_for(timeout=60_000)
-        _dismiss_notifications(other)
+        dismiss_notifications(other)
         new = set(sandbox.server.get_clients()) - before
         assert len(new) == 1
         client_id = new.pop()
@@ -189,7 +188,7 @@ def test_phone_layout_shows_the_whole_robot_above_a_compact_panel(
         assert other.get_by_role("tab", name="Loop").bounding_box()["y"] == tab["y"]
 
         top = int(sheet["y"])  # the free band above the sheet
-        _dismiss_notifications(other)  # one may have come since
+        dismiss_notifications(other)  # one may have come since
         with_robot = _settled(other, top)
         urdf.show_visual = False
         without_robot = _settled(other, top)
@@ -320,10 +319,15 @@ def _image(png: bytes) -> np.ndarray:
     return np.asarray(Image.open(io.BytesIO(png)).convert("RGB")).astype(int)
 
 
-def _dismiss_notifications(page) -> None:
+def dismiss_notifications(page, timeout_s: float = 10.0) -> None:
+    """Close the notifications shown, one at a time from the first: closing one shifts
+    the others, and each may close by itself (auto-close) while we aim at it."""
     close = page.locator(".mantine-Notification-closeButton")
-    for i in range(close.count()):
-        close.nth(i).click()
+    deadline = time.monotonic() + timeout_s
+    while close.count() and time.monotonic() < deadline:
+        # gone (or leaving) before the click landed: look again
+        with contextlib.suppress(playwright_sync.Error):
+            close.first.click(timeout=2_000)
 
 
 def _project(client, points: np.ndarray, width: int, height: int) -> np.ndarray:
@@ -359,7 +363,7 @@ def _amber_pixels(image: np.ndarray, box: tuple[int, int, int, int]) -> int:
 
 def test_background_is_dark_space(sandbox: Sandbox, page) -> None:
     open_tab(page, "Control")
-    _dismiss_notifications(page)
+    dismiss_notifications(page)
     time.sleep(1.0)
     image = _image(page.screenshot())
     h, w, _ = image.shape
@@ -376,7 +380,7 @@ def test_link_in_its_buffer_is_tinted_on_screen(sandbox: Sandbox, page, tmp_path
     (and did not before)."""
     robot, loop = sandbox.robot, sandbox.loop
     open_tab(page, "Control")
-    _dismiss_notifications(page)
+    dismiss_notifications(page)
     loop.reset()
     for i in range(robot.n):  # the earlier tests narrowed some ranges
         if robot.joints[i].bounded:
@@ -524,7 +528,7 @@ def test_malformed_number_is_refused_with_a_message(sandbox: Sandbox, page) -> N
     inputs emptied the field and told nobody)."""
     loop = sandbox.loop
     open_tab(page, "Control")
-    _dismiss_notifications(page)
+    dismiss_notifications(page)
     field = _number_field(page, "Position [m]")
     wait_for(lambda: len(field.input_value().split(",")) == 3, 5.0, "the target shown")
     shown = field.input_value()

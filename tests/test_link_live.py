@@ -241,6 +241,7 @@ def test_browser_link_tab_and_phantom_ahead_of_the_telemetry(sandbox: Sandbox) -
     is test_phantom_moves_at_once_the_telemetry_robot_one_round_trip_later's."""
     import playwright.sync_api as playwright_sync
     from PIL import Image
+    from test_browser import dismiss_notifications
 
     from space_teleop.app.bench.browser import CHROMIUM, CHROMIUM_ARGS
 
@@ -263,9 +264,7 @@ def test_browser_link_tab_and_phantom_ahead_of_the_telemetry(sandbox: Sandbox) -
             page.get_by_text("Commands in flight").first.wait_for(timeout=10_000)
             page.get_by_text("Predicted vs received").first.wait_for(timeout=10_000)
             assert page.get_by_text("Uplink delay [s]").count() >= 1
-            close = page.locator(".mantine-Notification-closeButton")
-            for i in range(close.count()):
-                close.nth(i).click()
+            dismiss_notifications(page)
 
             def shot() -> tuple[np.ndarray, bytes]:
                 png = page.screenshot()
