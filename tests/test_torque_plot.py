@@ -13,7 +13,12 @@ from fake_planner import in_process_sandbox
 from test_plots import _history
 from ws_client import wait_until
 
-from space_teleop.app.sandbox.plots import TORQUE_COLUMN, plot_specs, publish_plots
+from space_teleop.app.sandbox.plots import (
+    LINK_LOAD_COLUMN,
+    TORQUE_COLUMN,
+    plot_specs,
+    publish_plots,
+)
 from space_teleop.app.sandbox.scene import Shown
 from space_teleop.app.sandbox.torque import TorqueMeter
 from space_teleop.planner.model import RobotModel
@@ -66,6 +71,36 @@ def test_torque_matches_a_direct_rnea_call(space_robot: RobotModel) -> None:
     assert meter.value(tau) == pytest.approx(np.max(np.abs(expected) / effort), abs=TOL / 50)
 
 
+def test_link_load_is_the_largest_joint_force_of_a_direct_rnea_call(
+    space_robot: RobotModel,
+) -> None:
+    """The link-load plot's value: max over the arm's joints of ‖f_j‖ (linear part of
+    pinocchio's data.f after RNEA), as a direct call gives it (1e-9 N: same algebra)."""
+    q0, dq0 = _state(space_robot, 3)
+    q1, dq1 = q0.copy(), dq0 + np.random.default_rng(4).normal(scale=0.2, size=space_robot.n)
+    q1[[j.idx_q for j in space_robot.joints]] += 0.1 * dq0
+    meter = TorqueMeter(space_robot)
+    meter.torques(1.0, q0, dq0)
+    meter.torques(1.1, q1, dq1)
+    model = pin.Model(space_robot.model)
+    model.gravity = pin.Motion.Zero()
+    data = model.createData()
+    iv = joint_columns(space_robot)
+
+    def velocity(q, dq):
+        A = pin.computeCentroidalMap(model, data, q)
+        v = np.zeros(model.nv)
+        v[iv] = dq
+        v[:6] = np.linalg.solve(A[:, :6], -A[:, iv] @ dq)
+        return v
+
+    v0, v1 = velocity(q0, dq0), velocity(q1, dq1)
+    pin.rnea(model, data, q1, v1, (v1 - v0) / 0.1)
+    forces = [np.linalg.norm(data.f[j].linear) for j in range(2, model.njoints)]
+    assert max(forces) > 1.0  # a motion that loads the arm, not a zero test
+    assert meter.link_force == pytest.approx(max(forces), abs=TOL)
+
+
 def test_a_still_robot_needs_no_torque_in_free_fall(space_robot: RobotModel) -> None:
     """No gravity load: a robot at rest, anywhere, needs τ = 0 (with gravity the
     shoulder would need tens of N·m)."""
@@ -96,17 +131,19 @@ def test_without_efforts_the_plot_is_in_newton_metres(space_robot: RobotModel) -
     assert meter.value(np.array([0.5, -2.0, 1.0, 0, 0, 0, 0])) == 2.0
     specs = plot_specs(meter.ratio)
     plots = {key: SimpleNamespace(series=(), title="", scales={}, data=()) for key in specs}
-    history = np.vstack((_history(), np.full(5, 0.004)))  # 4 mN·m
+    history = np.vstack((_history(), np.full(5, 0.004), np.full(5, 2.5)))  # 4 mN·m, 2.5 N
     publish_plots(plots, history, False, Shown(), specs)
     assert plots["torque"].title == "Joint torque (inverse dynamics) max |τᵢ| [mN·m]"
     assert np.allclose(plots["torque"].data[1], 4.0)
+    assert plots["link_load"].title == "Link load (inverse dynamics) max ‖fⱼ‖ [N]"
+    assert np.allclose(plots["link_load"].data[1], 2.5)
 
 
 def test_ratio_plot_keeps_a_0_to_1_axis_unless_a_joint_is_over(space_robot) -> None:
     specs = plot_specs(True)
     plots = {key: SimpleNamespace(series=(), title="", scales={}, data=()) for key in specs}
     shown = Shown()
-    history = np.vstack((_history(), np.full(5, 0.3)))
+    history = np.vstack((_history(), np.full(5, 0.3), np.zeros(5)))
     publish_plots(plots, history, False, shown, specs)
     assert plots["torque"].title.endswith("[peak τ / effort]")
     assert plots["torque"].scales["y"] == {"range": (0.0, 1.0)}
@@ -135,5 +172,8 @@ def test_the_plots_tab_shows_the_torque_of_the_moving_arm(space_robot: RobotMode
         history = np.array(gui.publisher._history).T
         assert np.all(np.isfinite(history[TORQUE_COLUMN]))
         assert np.all(history[TORQUE_COLUMN] >= 0.0)
+        assert np.all(np.isfinite(history[LINK_LOAD_COLUMN]))
+        assert np.max(history[LINK_LOAD_COLUMN]) > 0.0  # the moving arm loads its joints
+        assert gui.plots["link_load"].title.startswith("Link load (inverse dynamics)")
     finally:
         sandbox.stop()

@@ -38,7 +38,7 @@ class PlotSpec:
 
 # History rows (publisher): t, attitude [rad], ghost attitude, ee [m], ghost ee,
 # activation (joint position, joint speed, clearance), ‖θ̇‖ [rad/s], ghost ‖θ̇‖,
-# momentum residual, joint torque (TORQUE_COLUMN: see torque_spec).
+# momentum residual, joint torque (TORQUE_COLUMN: see torque_spec), link load [N].
 SPECS = {
     "attitude": PlotSpec("Base attitude error ‖e_b‖", "rad", (1,), ("main",), 2),
     "ee": PlotSpec("End-effector position error", "m", (3,), ("main",), 4),
@@ -56,6 +56,10 @@ SPECS = {
 COLORS = (MAIN, GHOST, "#3cb44b")
 TORQUE_COLUMN = 11
 TORQUE_TITLE = "Joint torque (inverse dynamics)"
+LINK_LOAD_COLUMN = 12
+LINK_LOAD = PlotSpec(
+    "Link load (inverse dynamics) max ‖fⱼ‖", "N", (LINK_LOAD_COLUMN,), ("main",)
+)  # the force through the most loaded arm joint (TorqueMeter.link_force)
 
 
 def torque_spec(ratio: bool) -> PlotSpec:
@@ -70,8 +74,8 @@ def torque_spec(ratio: bool) -> PlotSpec:
 
 
 def plot_specs(torque_ratio: bool) -> dict[str, PlotSpec]:
-    """Every plot of the Plots tab: :data:`SPECS` and the torque plot."""
-    return {**SPECS, "torque": torque_spec(torque_ratio)}
+    """Every plot of the Plots tab: :data:`SPECS`, the torque and the link-load plot."""
+    return {**SPECS, "torque": torque_spec(torque_ratio), "link_load": LINK_LOAD}
 
 
 def title_of(spec: PlotSpec, unit: str | None) -> str:

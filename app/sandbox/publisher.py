@@ -3,9 +3,9 @@
 :class:`Publisher` runs in its own thread at ``publish_rate`` (frames are skipped, never
 queued, when publishing is slow). Every frame poses the robot; plots, trail and the
 constraint markers refresh at 10 Hz, the panel's text at 4 Hz. Everything shown comes
-from the snapshot (the planner's :class:`StepResult`); the one figure computed here is
-the joint torque of the torque plot (inverse dynamics of the snapshot's state,
-:mod:`.torque`, once per plot sample: never in the control loop).
+from the snapshot (the planner's :class:`StepResult`); the figures computed here are
+the joint torques and link loads of two plots (inverse dynamics of the snapshot's
+state, :mod:`.torque`, once per plot sample: never in the control loop).
 
 Only the publisher thread touches the plot history and the trail: another thread
 asks for them to be cleared (:meth:`Publisher.clear_history`) and the next frame does
@@ -209,6 +209,7 @@ class Publisher:
                     float(np.linalg.norm(ghost.dtheta)) if ghost is not None else 0.0,
                     snap.momentum_residual,
                     self.gui.torque.sample(snap.t, snap.q, snap.dtheta),
+                    self.gui.torque.link_force,  # [N] from the same RNEA pass
                 )
             )
         if len(self._history) >= 2:

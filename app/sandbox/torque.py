@@ -13,6 +13,11 @@ torques.
 The plotted value is ``max_i |τ_i| / effort_i`` (unitless, 1 = a joint at its URDF
 effort limit) when the URDF gives every joint an effort, else ``max_i |τ_i|`` [N·m;
 N for a prismatic joint].
+
+The same RNEA pass gives the link loads of the second plot: ``f_j`` (pinocchio's
+``data.f``), the spatial force body ``j``'s parent applies to it through joint ``j``; the
+plot shows ``max_j ‖f_j‖`` over the arm's joints, its linear part [N] — the force the
+joint's structure carries, of which the motor takes only the axis moment ``τ_j``.
 """
 
 from __future__ import annotations
@@ -42,6 +47,7 @@ class TorqueMeter:
         # A ratio only if every joint has a limit to compare with.
         self.ratio = bool(self.effort.size and np.all(self.effort > 0.0))
         self._last: tuple[float, np.ndarray] | None = None  # (t, v) of the previous sample
+        self.link_force = 0.0  # [N] max ‖f_j‖ (linear) over the arm's joints, last sample
 
     def reset(self) -> None:
         """Forget the previous sample (after a reset: no acceleration across it)."""
@@ -65,6 +71,10 @@ class TorqueMeter:
             a = (v - self._last[1]) / (t - self._last[0])
         self._last = (float(t), v)
         tau = pin.rnea(self.model, self.data, q, v, a)
+        self.link_force = max(
+            (float(np.linalg.norm(self.data.f[j].linear)) for j in range(2, self.model.njoints)),
+            default=0.0,
+        )  # joints 0 (universe) and 1 (the free-flyer base) carry no arm load
         return np.array(tau[self.iv], dtype=float)
 
     def value(self, tau: np.ndarray) -> float:
