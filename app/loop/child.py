@@ -75,7 +75,7 @@ def child_main(
     loop = ControlLoop(robot, **loop_kwargs)
     link = None
     if link_seed is not None:
-        from ..link.live import RobotLink
+        from ..link.robot_end import RobotLink
 
         link = RobotLink(loop, link_seed, link_dt)
     out.put(("ready", loop.snapshot))
