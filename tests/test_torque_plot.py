@@ -38,8 +38,9 @@ def _state(robot: RobotModel, seed: int) -> tuple[np.ndarray, np.ndarray]:
     return q, rng.normal(scale=0.3, size=robot.n)
 
 
-def _direct(robot: RobotModel, q0, dq0, q1, dq1, dt: float) -> np.ndarray:
-    """RNEA called directly: gravity-free model, base velocity from zero momentum."""
+def _direct_rnea(robot: RobotModel, q0, dq0, q1, dq1, dt: float):
+    """RNEA called directly: gravity-free model, base velocity from zero momentum;
+    (joint torques, pinocchio data after the call: ``data.f`` the joints' forces)."""
     model = pin.Model(robot.model)
     model.gravity = pin.Motion.Zero()
     data = model.createData()
@@ -53,7 +54,12 @@ def _direct(robot: RobotModel, q0, dq0, q1, dq1, dt: float) -> np.ndarray:
         return v
 
     v0, v1 = velocity(q0, dq0), velocity(q1, dq1)
-    return pin.rnea(model, data, q1, v1, (v1 - v0) / dt)[iv]
+    return pin.rnea(model, data, q1, v1, (v1 - v0) / dt)[iv], data
+
+
+def _direct(robot: RobotModel, q0, dq0, q1, dq1, dt: float) -> np.ndarray:
+    """The joint torques of :func:`_direct_rnea`."""
+    return _direct_rnea(robot, q0, dq0, q1, dq1, dt)[0]
 
 
 def test_torque_matches_a_direct_rnea_call(space_robot: RobotModel) -> None:
@@ -82,21 +88,8 @@ def test_link_load_is_the_largest_joint_force_of_a_direct_rnea_call(
     meter = TorqueMeter(space_robot)
     meter.torques(1.0, q0, dq0)
     meter.torques(1.1, q1, dq1)
-    model = pin.Model(space_robot.model)
-    model.gravity = pin.Motion.Zero()
-    data = model.createData()
-    iv = joint_columns(space_robot)
-
-    def velocity(q, dq):
-        A = pin.computeCentroidalMap(model, data, q)
-        v = np.zeros(model.nv)
-        v[iv] = dq
-        v[:6] = np.linalg.solve(A[:, :6], -A[:, iv] @ dq)
-        return v
-
-    v0, v1 = velocity(q0, dq0), velocity(q1, dq1)
-    pin.rnea(model, data, q1, v1, (v1 - v0) / 0.1)
-    forces = [np.linalg.norm(data.f[j].linear) for j in range(2, model.njoints)]
+    _, data = _direct_rnea(space_robot, q0, dq0, q1, dq1, 0.1)
+    forces = [np.linalg.norm(data.f[j].linear) for j in range(2, space_robot.model.njoints)]
     assert max(forces) > 1.0  # a motion that loads the arm, not a zero test
     assert meter.link_force == pytest.approx(max(forces), abs=TOL)
 
