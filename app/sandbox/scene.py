@@ -8,6 +8,7 @@ gizmos' drags become loop commands through the :class:`~.gate.ClientGate`.
 
 from __future__ import annotations
 
+import threading
 import time
 from collections.abc import Callable
 from typing import Any
@@ -230,6 +231,13 @@ class Scene:
             self._wire(gizmo, key, gate, loop, last_edit)
 
     def _wire(self, gizmo: Any, key: str, gate: ClientGate, loop: Any, last_edit: dict) -> None:
+        # viser runs callbacks in a thread pool: two updates' callbacks may overlap, and
+        # without this lock the earlier one could read the gizmo's pose, lose the GIL,
+        # and submit it after the later one submitted the newer pose — the drag's last
+        # pose replaced by an older one. Reading and submitting under one lock orders the
+        # submissions as the reads, so the last command is the pose the gizmo ended at.
+        submit_lock = threading.Lock()
+
         @gizmo.on_update
         def _(event: viser.TransformControlsEvent) -> None:
             phase = getattr(event, "phase", "update")
@@ -252,6 +260,10 @@ class Scene:
                 return  # a drag started before a reset: its updates are stale
 
             def send() -> None:
+                with submit_lock:
+                    submit()
+
+            def submit() -> None:
                 position = finite_vector(gizmo.position, f"{key} gizmo position")
                 if key != "base":
                     near_target(position, loop.snapshot.q[0:3], f"the {key} position")
