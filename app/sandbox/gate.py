@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import collections
 import logging
+import threading
 from collections.abc import Callable
 from typing import Any
 
@@ -52,8 +53,22 @@ class ClientGate:
         still raises is logged in one line: the loop and the other clients go on.
         """
         last_valid = {"value": handle.value}
+        # viser runs a client's update callbacks in a thread pool, so two updates of one
+        # element may be handled at once; one at a time, each reads the element's value
+        # and submits it in the order of its reads: the last command is the value the
+        # element ended at. A server-side write of `.value` runs the callbacks at once in
+        # the writing thread (client None: nothing to submit): it takes no lock, so a
+        # thread holding another lock while it writes (a NumberField's) cannot deadlock.
+        one_at_a_time = threading.Lock()
 
         def guarded(event: Any) -> None:
+            if getattr(event, "client_id", None) is None:
+                checked(event)
+                return
+            with one_at_a_time:
+                checked(event)
+
+        def checked(event: Any) -> None:
             value = handle.value
             if not same_kind(value, last_valid["value"]):
                 restore_value(handle, last_valid["value"])
@@ -67,8 +82,8 @@ class ClientGate:
                 self.notify(event, "Rejected", f"could not apply '{handle.label}'")
                 return
             # The callback may have written a valid value back; a message handled
-            # concurrently may have stored another malformed one meanwhile (viser runs
-            # callbacks in a thread pool): that one never becomes the last valid value.
+            # meanwhile may have stored another malformed one (viser stores values
+            # before callbacks run): that one never becomes the last valid value.
             current = handle.value
             last_valid["value"] = current if same_kind(current, value) else value
 
