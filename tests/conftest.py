@@ -80,11 +80,42 @@ class SmoothMotion:
         return np.sum(self.amp * np.sin(self.freq * t + self.phase), axis=0)
 
 
-def pytest_sessionstart(session: pytest.Session) -> None:
+COLD_START_TEST = "test_cold_start_answers_at_once_then_the_compiled_path_takes_over"
+COLD_CACHE = pytest.StashKey[bool]()  # the cold-start test compiles into the real cache
+
+
+def kernel_folder(env: dict[str, str] | None = None) -> Path:
+    """The kernel cache folder for this exact planner source, under ``env``'s cache root."""
+    import numba
+
+    from space_teleop.planner.cache import cache_dir, kernel_cache_dir
+
+    name = kernel_cache_dir(numba.__version__).name
+    root = (env or {}).get("SPACE_TELEOP_CACHE")
+    return (Path(root).expanduser() if root else cache_dir()) / name
+
+
+def kernels_cached(env: dict[str, str] | None = None) -> bool:
+    """That folder holds compiled kernels."""
+    folder = kernel_folder(env)
+    return folder.is_dir() and any(folder.rglob("*.nbi"))
+
+
+def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
     """Compile (or load from numba's cache) the planner's kernels once, up front.
 
     Later tests start subprocesses that would otherwise all compile at the same time.
+    With an empty cache (a fresh CI machine) and the cold-start test selected, that test
+    runs first against the real cache instead: its server's compile is the one compile
+    of the session (not one for it in a private cache and one here), and it loads the
+    kernels into this process when it ends.
     """
     from space_teleop.planner.warmup import warm_up
 
+    cold = [item for item in items if item.name == COLD_START_TEST]
+    if cold and not kernels_cached():
+        config.stash[COLD_CACHE] = True
+        items.remove(cold[0])
+        items.insert(0, cold[0])
+        return
     warm_up()

@@ -22,6 +22,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import COLD_CACHE, kernel_folder, kernels_cached
 from fake_planner import in_process_sandbox
 from viser import _messages
 from ws_client import WsClient, wait_until
@@ -218,13 +219,30 @@ def test_killed_loop_process_is_reported_restarted_then_the_server_gives_up(serv
     assert len(log) < 20_000  # no per-tick flood
 
 
-def test_cold_start_answers_at_once_then_the_compiled_path_takes_over(served, tmp_path):
+def test_cold_start_answers_at_once_then_the_compiled_path_takes_over(served, tmp_path, request):
     """An empty kernel cache: the page answers within 10 s, the interpreted loop runs,
     the panel says the fast planner is compiling; when the compile is done (30–150 s
     with the machine's load: the one slow test, it is the issue's) the compiled loop
-    takes over and publishing goes on, with only it left running."""
-    env = dict(os.environ, SPACE_TELEOP_CACHE=str(tmp_path / "cache"))
+    takes over and publishing goes on, with only it left running.
+
+    The cache is a private empty one, or — when the session started with an empty cache
+    (conftest: this test then runs first) — the real one, which it fills for the rest."""
+    env = dict(os.environ)
     env.pop("NUMBA_CACHE_DIR", None)
+    if request.config.stash.get(COLD_CACHE, False):
+        try:
+            _cold_start(served, env)
+        finally:
+            from space_teleop.planner.warmup import warm_up
+
+            warm_up()  # whatever the server left uncompiled, now, not in a later test
+        return
+    env["SPACE_TELEOP_CACHE"] = str(tmp_path / "cache")
+    _cold_start(served, env)
+
+
+def _cold_start(served, env: dict[str, str]) -> None:
+    assert not kernels_cached(env), "the test needs an empty kernel cache"
     s = served(env=env)
     assert s.wait_http(10.0) <= 10.0
     # the page's 10 s is the issue's bar; the compile's log line follows the two
@@ -234,8 +252,9 @@ def test_cold_start_answers_at_once_then_the_compiled_path_takes_over(served, tm
     assert interpreted, s.processes()
     with WsClient(s.port) as watcher:  # frames keep coming: the loop runs and publishes
         wait_until(lambda: watcher.received > 20, 10.0, what="published frames")
-    assert any((tmp_path / "cache").glob("kernels-*")), "the compile uses the fresh cache"
+    assert kernel_folder(env).is_dir(), "the compile uses that cache"
     wait_until(lambda: "compiled planner active" in s.log, 400.0, what=s.log[-2000:])
+    assert kernels_cached(env), "the compile filled that cache"
     wait_until(lambda: not any(p in interpreted for p, _ in s.processes()), 10.0, what="handover")
     with WsClient(s.port) as watcher:  # the compiled loop publishes
         wait_until(lambda: watcher.received > 20, 10.0, what="frames after the handover")
