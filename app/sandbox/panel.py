@@ -18,12 +18,12 @@ import numpy as np
 import viser
 
 from space_teleop.planner.model import RobotModel
-from space_teleop.planner.types import setting_fields
 
 from ..errors import AppError
 from ..loop.presets import PRESET_NAMES, check_preset
 from ..loop.validation import solver_names
 from .escape import StallEscape
+from .gains import build_gains
 from .gate import ClientGate, finite_vector, matrix_from_rpy_deg, near_target, rpy_deg
 from .limits_tab import LimitsTab
 from .link_tab import LinkTab
@@ -54,34 +54,6 @@ LEGEND_FULL = (
 GHOST_OFF = "off"
 
 log = logging.getLogger(__name__)
-
-# PlannerSettings fields exposed as sliders: (field, label, step); the slider's range is
-# the setting's own (planner.types.setting_fields).
-GAIN_SLIDERS = (
-    ("attitude_gain", "K_b attitude gain [1/s]", 0.1),
-    ("attitude_max_rate", "max ‖ω̃‖ [rad/s]", 0.005),
-    ("ee_gain", "K_e end-effector gain [1/s]", 0.1),
-    ("ee_max_speed", "max ee speed [m/s]", 0.01),
-    ("constraint_weight", "constraint weight w_c", 0.5),
-    ("constraint_gain", "constraint gain k_c [1/s]", 0.1),
-    ("joint_limit_buffer", "joint-limit buffer [rad]", 0.01),
-    ("clearance_buffer", "clearance buffer [m]", 0.01),
-    ("damping_max", "damping λ_max", 0.005),
-)
-SWITCHES = (
-    ("attitude_enabled", "attitude task"),
-    ("joint_limits_enabled", "joint-limit constraints"),
-    ("velocity_limits_enabled", "joint-speed constraints"),
-    ("clearance_enabled", "clearance constraints"),
-    ("hard_stage", "hard stage (final bound enforcement)"),
-)
-
-
-def slider_range(field: str, step: float) -> tuple[float, float]:
-    """``(min, max)`` of a setting's slider: its accepted range (an open lower end
-    starts one step up)."""
-    info = setting_fields()[field]
-    return (info.lo if info.lo_inclusive else info.lo + step), info.hi
 
 
 class SandboxGui:
@@ -209,17 +181,7 @@ class SandboxGui:
                 on(self.show_grid, self._on_view)
                 on(self.show_shadows, self._on_view)
             with gui.add_folder("Gains and weights", expand_by_default=False):
-                self.gain_handles: dict[str, Any] = {}
-                for field, label, step in GAIN_SLIDERS:
-                    lo, hi = slider_range(field, step)
-                    value = float(np.clip(getattr(snap.settings, field), lo, hi))
-                    handle = gui.add_slider(label, lo, hi, step, value)
-                    on(handle, self._setting_callback(field, handle))
-                    self.gain_handles[field] = handle
-                for field, label in SWITCHES:
-                    handle = gui.add_checkbox(label, bool(getattr(snap.settings, field)))
-                    on(handle, self._setting_callback(field, handle))
-                    self.gain_handles[field] = handle
+                self.gain_handles = build_gains(gui, self.gate, self.loop, snap.settings)
 
         with tabs.add_tab("Limits"):
             self.limits = LimitsTab(gui, self.gate, self.loop, robot, self.last_edit)
@@ -437,17 +399,6 @@ class SandboxGui:
         solver = None if value == GHOST_OFF else value
         if not self.gate.command(event, self.loop.set_ghost_solver, solver):
             self.ghost_solver.value = shown_ghost()
-
-    def _setting_callback(self, field: str, handle: Any) -> Callable[[viser.GuiEvent], None]:
-        def callback(event: viser.GuiEvent) -> None:
-            if self.gate.spectator(event):
-                handle.value = type(handle.value)(getattr(self.loop.snapshot.settings, field))
-                return
-            if not self.gate.command(event, self.loop.update_settings, **{field: handle.value}):
-                # Keep the last valid value (the loop kept it too).
-                handle.value = type(handle.value)(getattr(self.loop.snapshot.settings, field))
-
-        return callback
 
     # ------------------------------------------------------------------ clients
 
