@@ -22,9 +22,11 @@ from space_teleop.planner.model import RobotModel
 from ..errors import AppError
 from ..loop.presets import PRESET_NAMES, check_preset
 from ..loop.validation import solver_names
+from .ee_target import EeTarget
 from .escape import StallEscape
 from .gains import build_gains
 from .gate import ClientGate, finite_vector, matrix_from_rpy_deg, near_target, rpy_deg
+from .jog import JogTab
 from .limits_tab import LimitsTab
 from .link_tab import LinkTab
 from .number_field import NumberField
@@ -84,6 +86,8 @@ class SandboxGui:
         self.planned = PlannedReach(loop, real_search(robot, loop.rate, getattr(loop, "h0", None)))
         self.escape = StallEscape(self.planned)  # plans when the law stalls ("Escape stalls")
         self.scene.on_ee_edit = lambda: self.planned.cancel("the target was dragged")
+        self.ee_target = EeTarget(loop)  # continuous or supervisory (the Link tab's switch)
+        self.scene.ee_target = self.ee_target
         self.scene.wire_gizmos(self.gate, loop, self.shown, self.last_edit)
         self._build_panel()
         self.publisher = Publisher(self, publish_rate)
@@ -183,6 +187,13 @@ class SandboxGui:
             with gui.add_folder("Gains and weights", expand_by_default=False):
                 self.gain_handles = build_gains(gui, self.gate, self.loop, snap.settings)
 
+        with tabs.add_tab("Jog"):  # ± steps of the ee target (phones, touch screens)
+            self.jog = JogTab(
+                gui, self.gate, self.ee_target, lambda: self.loop.snapshot.q[0:3],
+                lambda: self.planned.cancel("the target was jogged"),
+            )  # fmt: skip
+            self.numbers.update(self.jog.numbers)  # its step field: settled, checked as these
+
         with tabs.add_tab("Limits"):
             self.limits = LimitsTab(gui, self.gate, self.loop, robot, self.last_edit)
             self.limit_sliders = self.limits.sliders
@@ -259,6 +270,7 @@ class SandboxGui:
             self.publisher.clear_history()
             self.last_edit.clear()
             self.scene.interrupt_drags()
+            self.ee_target.forget()
 
     def _number_field(
         self, key: str, label: str, values: Any, decimals: int, callback: Callable[[Any], None]
@@ -317,11 +329,11 @@ class SandboxGui:
         def send(values: np.ndarray) -> None:
             # Components the user did not touch keep their exact value (the field rounds).
             finite_vector(values, "target 'p_world_ee' position")
-            target = self.loop.snapshot.targets.p_world_ee.copy()
+            target = self.ee_target.shown().p_world_ee.copy()  # pending, or commanded
             changed = np.abs(values - shown) > 1e-9
             target[changed] = values[changed]
             near_target(target, self.loop.snapshot.q[0:3], "the end-effector target")
-            self.loop.update_targets(p_world_ee=target)
+            self.ee_target.move(p_world_ee=target)
 
         self._apply_typed("ee_position", event, typed, send)
 
@@ -331,8 +343,11 @@ class SandboxGui:
             return
 
         def send(values: np.ndarray) -> None:
-            rpy = finite_vector(values, "roll, pitch, yaw")
-            self.loop.update_targets(**{field: matrix_from_rpy_deg(rpy)})
+            R = matrix_from_rpy_deg(finite_vector(values, "roll, pitch, yaw"))
+            if field == "R_world_ee":  # continuous or supervisory
+                self.ee_target.move(R_world_ee=R)
+            else:
+                self.loop.update_targets(**{field: R})
 
         self._apply_typed(key, event, typed, send)
 

@@ -13,7 +13,9 @@ rules apply only under viser's mobile breakpoint, i.e. per client, by its viewpo
 
 - the sheet spans the full width and at most :data:`SHEET_FRACTION` of the height (it
   scrolls inside), leaving the top of the screen to the robot;
-- the tab strip is one row (compact tabs, scrolled sideways if it still overflows).
+- the tab strip is one row (compact tabs, scrolled sideways if it still overflows);
+- the button groups' buttons (viser's ``compact-xs``, 18 px high) are
+  :data:`TOUCH_BUTTON` high, a size a finger hits (the Jog tab's ± buttons above all).
 
 The rules select the sheet by the inline style viser gives it (``position: fixed`` and
 ``bottom: 0`` on a Mantine paper, its content box ``width: 20em``): they are tied to
@@ -30,6 +32,7 @@ from typing import Any
 
 SHEET_FRACTION = 0.36  # of a phone's viewport height, at most, covered by the panel
 MOBILE_BREAKPOINT = "36em"  # viser's (Mantine's xs): narrower shows the bottom sheet
+TOUCH_BUTTON = "36px"  # a button's height on a phone (CSS px)
 
 _SHEET = '.mantine-Paper-root[style*="position: fixed"][style*="bottom: 0"]'
 
@@ -49,6 +52,10 @@ PHONE_CSS = f"""<style>
     padding: 0.5em 0.45em !important;
     font-size: 0.8rem;
     flex-shrink: 0;
+  }}
+  {_SHEET} .mantine-Button-root[data-size="compact-xs"] {{
+    --button-height: {TOUCH_BUTTON} !important;
+    font-size: 0.9rem;
   }}
 }}
 </style>"""

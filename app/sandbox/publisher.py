@@ -57,6 +57,8 @@ class PanelView(Protocol):
     limits: Any  # LimitsTab
     inbound: Any  # InboundGate or None
     link: Any  # LinkTab: the simulated link's tab and the phantom
+    jog: Any  # JogTab: the jog buttons' target line
+    ee_target: Any  # EeTarget: the commanded (or supervisory pending) ee target
     last_edit: dict[str, float]
     plots: dict[str, Any]
     plot_specs: dict[str, Any]  # key -> PlotSpec of each plot
@@ -239,18 +241,20 @@ class Publisher:
         plan_block = plan_text(phase, gui.planned, gui.escape)
         shown.set("plan_phase", gui.plan_phase, "content", plan_block)
 
-        # Numeric target fields follow the targets unless the user just typed in them.
-        t = snap.targets
+        # Numeric target fields follow the targets unless the user just typed in them;
+        # the ee target's are the commanded one (in flight on a link) or the pending one.
+        t, ee = snap.targets, gui.ee_target.shown()
         recent = {k for k, v in gui.last_edit.items() if now - v < 1.5}
         for key, value in (
-            ("ee_position", t.p_world_ee),
+            ("ee_position", ee.p_world_ee),
             ("obstacle_position", t.obstacle_center),
-            ("ee_rpy", rpy_deg(t.R_world_ee)),
+            ("ee_rpy", rpy_deg(ee.R_world_ee)),
             ("base_rpy", rpy_deg(t.R_world_base)),
         ):
             if key not in recent:
                 gui.numbers[key].show(value, 1e-3)
         gui.limits.refresh(snap, shown, recent)
+        gui.jog.refresh(shown)
         shown.set("algorithm", gui.algorithm, "value", snap.settings.solver)
         shown.set("joint_table", gui.joint_table, "content", joint_text(gui.robot, snap))
         shown.set("ghost", gui.ghost_status, "content", ghost_text(snap))

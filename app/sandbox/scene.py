@@ -143,6 +143,9 @@ class Scene:
         self.dragging: dict[str, int | None] = {}  # gizmo key -> client id
         self.stale_drags: set[str] = set()  # gizmos dragged across a reset: ignored
         self.on_ee_edit: Callable[[], None] | None = None  # called before a driver's ee drag
+        # The end-effector target's router (.ee_target.EeTarget): drags go to its move(),
+        # the gizmo shows its shown() pose; None: straight to the loop, the loop's targets.
+        self.ee_target: Any = None
         server.initial_camera.position = CAMERA["position"]
         server.initial_camera.look_at = CAMERA["look_at"]
         server.initial_camera.up = CAMERA["up"]
@@ -259,7 +262,10 @@ class Scene:
                 if key == "ee":
                     if self.on_ee_edit is not None:
                         self.on_ee_edit()
-                    loop.update_targets(p_world_ee=position, R_world_ee=R)
+                    if self.ee_target is not None:  # supervisory: the pending target
+                        self.ee_target.move(p_world_ee=position, R_world_ee=R)
+                    else:
+                        loop.update_targets(p_world_ee=position, R_world_ee=R)
                 elif key == "base":
                     loop.update_targets(R_world_base=R)
                 else:
@@ -310,8 +316,11 @@ class Scene:
             shown.set("gizmo:base", self.base_gizmo, "position", q[0:3], 1e-4)
             shown.set("gizmo:base_wxyz", self.base_gizmo, "wxyz", wxyz_base_target, 1e-5)
         if "ee" not in self.dragging:
-            shown.set("gizmo:ee", self.ee_gizmo, "position", t.p_world_ee, 1e-5)
-            wxyz_ee = quat_wxyz_from_matrix(t.R_world_ee)
+            p_ee, R_ee = (
+                (t.p_world_ee, t.R_world_ee) if self.ee_target is None else self.ee_target.shown()
+            )
+            shown.set("gizmo:ee", self.ee_gizmo, "position", p_ee, 1e-5)
+            wxyz_ee = quat_wxyz_from_matrix(R_ee)
             shown.set("gizmo:ee_wxyz", self.ee_gizmo, "wxyz", wxyz_ee, 1e-5)
         if "obstacle" not in self.dragging:
             shown.set("gizmo:obstacle", self.obstacle_gizmo, "position", t.obstacle_center, 1e-5)
