@@ -27,11 +27,13 @@ from __future__ import annotations
 
 import contextlib
 import dataclasses
+import math
 import threading
 import time
 from collections import deque
 from typing import Any, NamedTuple
 
+from ..loop.control import ControlLoop
 from ..loop.messages import Command, Snapshot
 from ..loop.process import LoopProcess
 from .model import ChannelSettings, Link, LinkSettings, LinkSettingsError
@@ -54,22 +56,31 @@ class LivePredictor(Predictor):
     def __init__(self, *args: Any, **kwargs: Any) -> None:
         super().__init__(*args, **kwargs)
         self._delay_of: dict[int, float] = {}  # command id -> uplink delay when sent [s]
+        self._jitter_of: dict[int, float] = {}  # command id -> uplink jitter when sent [s]
 
-    def sent_with(self, command: SentCommand, delay_up_s: float) -> None:
+    def sent_with(
+        self, command: SentCommand, delay_up_s: float, jitter_up_s: float | None = None
+    ) -> None:
         self._delay_of[command.id] = float(delay_up_s)
+        jitter = self.jitter_up_s if jitter_up_s is None else float(jitter_up_s)
+        self._jitter_of[command.id] = jitter
         if len(self._delay_of) > 4 * len(self._pending) + 64:  # forget settled ones
             oldest = self._pending[0].id if self._pending else command.id
             self._delay_of = {k: v for k, v in self._delay_of.items() if k >= oldest}
+            self._jitter_of = {k: v for k, v in self._jitter_of.items() if k >= oldest}
         self.sent(command)
 
     def _delay(self, command: SentCommand) -> float:
         return self._delay_of.get(command.id, self.delay_up_s)
 
+    def _jitter(self, command: SentCommand) -> float:
+        return self._jitter_of.get(command.id, self.jitter_up_s)
+
     def due(self, command: SentCommand) -> int:
         return due_tick(command.t_sent_s + self._delay(command), self.dt)
 
     def _settled(self, command: SentCommand, telemetry: Telemetry) -> bool:
-        latest = due_tick(command.t_sent_s + self._delay(command) + self.jitter_up_s, self.dt)
+        latest = due_tick(command.t_sent_s + self._delay(command) + self._jitter(command), self.dt)
         return command.id <= telemetry.last_command_id or latest < telemetry.tick
 
     def restart_from_latest(self) -> None:
@@ -84,6 +95,7 @@ class InFlight(NamedTuple):
     id: int
     name: str
     arrives_in_s: float  # [s] of robot time from now (nominal, no jitter)
+    arrival_s: float = math.nan  # [s] robot clock of its nominal arrival (t_sent + delay)
 
 
 # ----------------------------------------------------------------------------- operator end
@@ -129,6 +141,7 @@ class LinkedLoop(LoopProcess):
         self._poses = PoseReader(robot)
         self.predicted: Snapshot | None = None  # the phantom's last state (predict())
         self.predicted_tick = -1
+        self.last_sent: SentCommand | None = None  # the newest command put on the uplink
 
     # --- settings ---------------------------------------------------------------------
     @property
@@ -152,6 +165,28 @@ class LinkedLoop(LoopProcess):
                 self.predictor.restart_from_latest()
             return self.settings_link
 
+    def set_noise(
+        self, jitter_s: float | None = None, drop_rate: float | None = None
+    ) -> LinkSettings:
+        """New jitter bound [s] and drop rate (probability, [0, 1)) of both directions
+        (None: unchanged), for the packets sent from now on; a value out of range raises
+        :class:`~.model.LinkSettingsError` and changes nothing."""
+        with self._link_lock:
+            old = self.settings_link
+
+            def changed(channel: ChannelSettings) -> ChannelSettings:
+                return dataclasses.replace(
+                    channel,
+                    jitter_s=channel.jitter_s if jitter_s is None else jitter_s,
+                    drop_rate=channel.drop_rate if drop_rate is None else drop_rate,
+                )
+
+            up, down = changed(old.up), changed(old.down)  # validated (may raise)
+            self.settings_link = LinkSettings(up, down, old.seed)
+            self._down.settings = down
+            self.predictor.jitter_up_s = up.jitter_s  # for the commands sent from now on
+            return self.settings_link
+
     # --- clock ------------------------------------------------------------------------
     def now_s(self) -> float:
         """The robot's clock now [s] (estimated from the newest telemetry sent)."""
@@ -173,7 +208,8 @@ class LinkedLoop(LoopProcess):
             super().submit(Command("link", (sent, up)))  # raises if the loop is down
             self._next_id += 1
             self._unacked.append((sent, up))
-            self.predictor.sent_with(sent, up.delay_s)
+            self.predictor.sent_with(sent, up.delay_s, up.jitter_s)
+            self.last_sent = sent
 
     def reset_stats(self) -> None:
         LoopProcess.submit(self, Command("reset_stats"))
@@ -242,6 +278,21 @@ class LinkedLoop(LoopProcess):
             self.predicted, self.predicted_tick = snap, self.predictor.tick
             return snap
 
+    def preview_loop(self) -> ControlLoop:
+        """A new loop like the phantom's (robot, rate, start state, planner), stepped by
+        hand: a supervisory preview runs a pending target on it (app/sandbox/preview.py)."""
+        k = self._kwargs
+        return ControlLoop(
+            self.robot,
+            rate=self.rate,
+            settings=k.get("settings"),
+            q0=k.get("q0"),
+            h0=k.get("h0"),
+            planner_factory=k.get("planner_factory"),
+            teaching_every=10**12,  # never: these figures do not feed back
+            momentum_every=10**12,
+        )
+
     def difference(self) -> PoseDifference | None:
         """Predicted vs received (end effector, base attitude), from the last
         :meth:`predict` and the telemetry shown."""
@@ -257,5 +308,5 @@ class LinkedLoop(LoopProcess):
             rows = []
             for c in self.predictor.in_flight():
                 arrival = self.predictor.due(c) * self.dt
-                rows.append(InFlight(c.id, c.command.name, max(0.0, arrival - now)))
+                rows.append(InFlight(c.id, c.command.name, max(0.0, arrival - now), arrival))
             return rows
