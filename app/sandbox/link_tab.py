@@ -1,11 +1,14 @@
 """The Link tab: the simulated communication link and the predictive display (issue #15).
 
 With a :class:`~..link.live.LinkedLoop` the tab has the uplink and downlink delay fields
-(0–10 s; a change applies to the packets sent after it), a preset dropdown with the
-preset's source, the commands in flight and the predicted-vs-received difference; the
+(0–10 s; a change applies to the packets sent after it), the jitter and drop-rate
+fields (both directions, same rules), a preset dropdown with the preset's source, the
+supervisory controls (:mod:`.supervisory`), the commands in flight with their arrival
+on the robot clock and the predicted-vs-received difference; the
 :class:`~.phantom.Phantom` is drawn at the predicted state whenever the link has a delay
-(the normal robot shows the delayed telemetry). With a plain loop (no link) the tab says
-how to start one.
+(the normal robot shows the delayed telemetry), or plays the supervisory preview of a
+pending target (:mod:`.preview`). With a plain loop (no link) the tab says how to start
+one.
 """
 
 from __future__ import annotations
@@ -18,10 +21,13 @@ import numpy as np
 from space_teleop.planner.model import RobotModel
 
 from ..link.live import InFlight, LinkedLoop
-from ..link.model import MAX_DELAY_S, PRESET_NAMES, LinkSettings, preset
+from ..link.model import MAX_DELAY_S, PRESET_NAMES, LinkSettings, LinkSettingsError, preset
+from .ee_target import EeTarget
 from .gate import ClientGate
 from .phantom import Phantom
+from .preview import MotionPreview
 from .scene import Shown
+from .supervisory import SupervisoryControls
 
 CUSTOM = "custom"
 NO_LINK = (
@@ -62,11 +68,35 @@ def link_text(settings: LinkSettings) -> str:
 
 
 def in_flight_text(rows: list[InFlight]) -> str:
+    """The command queue: each command in flight with its arrival on the robot clock
+    (nominal: with jitter up to the jitter bound later) and the time until then."""
     if not rows:
         return "**Commands in flight:** none"
-    shown = ", ".join(f"{r.name} (#{r.id}, in {r.arrives_in_s:.2f} s)" for r in rows[:8])
+
+    def row(r: InFlight) -> str:
+        at = "" if np.isnan(r.arrival_s) else f"at robot t = {r.arrival_s:.2f} s, "
+        return f"{r.name} (#{r.id}, {at}in {r.arrives_in_s:.2f} s)"
+
+    shown = ", ".join(row(r) for r in rows[:8])
     more = f" … and {len(rows) - 8} more" if len(rows) > 8 else ""
     return f"**Commands in flight ({len(rows)}):** {shown}{more}"
+
+
+def drop_percent(settings: LinkSettings) -> float:
+    """[%] the uplink's drop rate as the tab shows it."""
+    return round(100.0 * settings.up.drop_rate, 3)
+
+
+def check_drop_percent(value: float) -> float:
+    """A drop rate typed in [%] as a probability; :class:`LinkSettingsError` outside
+    [0, 100) % (the message in the field's unit)."""
+    try:
+        p = float(value)
+    except (TypeError, ValueError):
+        raise LinkSettingsError(f"drop rate must be a number of %, got {value!r}") from None
+    if not (np.isfinite(p) and 0.0 <= p < 100.0):
+        raise LinkSettingsError(f"drop rate must be in [0, 100) %, got {value!r}")
+    return p / 100.0
 
 
 def difference_text(difference: Any, tick_gap_s: float | None) -> str:
@@ -87,11 +117,20 @@ class LinkTab:
     draws the phantom, :meth:`refresh` (4 Hz) the text."""
 
     def __init__(
-        self, gui: Any, gate: ClientGate, loop: Any, robot: RobotModel, server: Any
+        self,
+        gui: Any,
+        gate: ClientGate,
+        loop: Any,
+        robot: RobotModel,
+        server: Any,
+        target: EeTarget | None = None,
     ) -> None:
         self.gate, self.loop, self.robot = gate, loop, robot
         self.linked = isinstance(loop, LinkedLoop)
         self.phantom: Phantom | None = None
+        self.target = target if target is not None else EeTarget(loop)
+        self.supervisory: SupervisoryControls | None = None
+        self.preview: MotionPreview | None = None
         self._last_text = 0.0
         if not self.linked:
             self.status = gui.add_markdown(NO_LINK)
@@ -105,16 +144,27 @@ class LinkTab:
         self.down = gui.add_number(
             "Downlink delay [s]", round(s.down.delay_s, 3), min=0.0, max=MAX_DELAY_S, step=0.05
         )
+        self.jitter = gui.add_number(
+            "Jitter [s] (both ways)", round(s.up.jitter_s, 3), min=0.0, max=MAX_DELAY_S,
+            step=0.01,
+        )  # fmt: skip
+        self.drop = gui.add_number(
+            "Drop rate [%] (both ways)", drop_percent(s), min=0.0, max=99.9, step=0.5
+        )
         self.preset = gui.add_dropdown(
             "Preset", (CUSTOM, *PRESET_NAMES), initial_value=preset_of(s)
         )
         self.source = gui.add_markdown(self._source_text(self.preset.value))
+        self.supervisory = SupervisoryControls(gui, gate, self.target, loop)
         self.flight = gui.add_markdown(in_flight_text([]))
         self.difference = gui.add_markdown(difference_text(None, None))
         gate.on(self.up, lambda event: self._on_delay(event, up=True))
         gate.on(self.down, lambda event: self._on_delay(event, up=False))
+        gate.on(self.jitter, self._on_noise)
+        gate.on(self.drop, self._on_noise)
         gate.on(self.preset, self._on_preset)
         self.phantom = Phantom(server, robot)
+        self.preview = MotionPreview(loop)
 
     # ------------------------------------------------------------------ callbacks
 
@@ -129,6 +179,8 @@ class LinkTab:
         s = self.loop.settings_link
         self.up.value = round(s.up.delay_s, 3)
         self.down.value = round(s.down.delay_s, 3)
+        self.jitter.value = round(s.up.jitter_s, 3)
+        self.drop.value = drop_percent(s)
         name = preset_of(s)
         if self.preset.value != name:
             self.preset.value = name
@@ -144,6 +196,20 @@ class LinkTab:
         kwargs = {"up_s": value} if up else {"down_s": value}
         self.gate.command(event, self.loop.set_delays, **kwargs)
         self._show_settings()  # the accepted value (a refused one reverts)
+
+    def _on_noise(self, event: Any) -> None:
+        """The jitter or drop-rate field: applied to both directions, or refused (the
+        sender told) and the field shows the link's value again."""
+        if self.gate.spectator(event):
+            self._show_settings()
+            return
+        jitter, drop = self.jitter.value, self.drop.value
+
+        def apply() -> None:
+            self.loop.set_noise(jitter_s=jitter, drop_rate=check_drop_percent(drop))
+
+        self.gate.command(event, apply)
+        self._show_settings()  # the accepted values (a refused one reverts)
 
     def _on_preset(self, event: Any) -> None:
         name = self.preset.value
@@ -162,14 +228,20 @@ class LinkTab:
         return self.linked and not self.loop.ideal
 
     def frame(self, shown: Shown) -> None:
-        """Every publish: predict and pose the phantom (hidden with an ideal link)."""
-        if self.phantom is None:
+        """Every publish: predict and pose the phantom (hidden with an ideal link), or
+        the supervisory preview of a pending target."""
+        if self.phantom is None or self.preview is None:
             return
         active = self.active
-        if active:
-            self.phantom.pose(self.loop.predict().q)
-        self.phantom.show(active, shown)
         now = time.monotonic()
+        previewing = self.target.supervisory and self.target.pending is not None
+        if active or previewing:
+            predicted = self.loop.predict()
+            preview = self.preview.frame(self.target, now, predicted)
+            self.phantom.pose((predicted if preview is None else preview).q)
+        else:
+            self.preview.frame(self.target, now, self.loop.snapshot)  # switches it off
+        self.phantom.show(active or previewing, shown)
         if now - self._last_text >= 0.25:
             self._last_text = now
             self.refresh(shown)
@@ -178,8 +250,18 @@ class LinkTab:
         loop = self.loop
         s = loop.settings_link  # the fields follow the link (also when set from code)
         shown.set("link_status", self.status, "content", link_text(s))
-        shown.set("link_up", self.up, "value", round(s.up.delay_s, 3), 1e-4)
-        shown.set("link_down", self.down, "value", round(s.down.delay_s, 3), 1e-4)
+        # The fields against their own value, not the last one written: a refused edit
+        # is put back by the inbound gate or a callback thread, past Shown's memory.
+        for handle, value in (
+            (self.up, round(s.up.delay_s, 3)),
+            (self.down, round(s.down.delay_s, 3)),
+            (self.jitter, round(s.up.jitter_s, 3)),
+            (self.drop, drop_percent(s)),
+        ):
+            if not isinstance(handle.value, int | float) or abs(handle.value - value) > 1e-4:
+                handle.value = value
+        if self.supervisory is not None:
+            self.supervisory.refresh(shown)
         name = preset_of(s)
         shown.set("link_preset", self.preset, "value", name)
         shown.set("link_source", self.source, "content", self._source_text(name))

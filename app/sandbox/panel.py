@@ -217,7 +217,7 @@ class SandboxGui:
         self.phone_layout = add_phone_layout(gui)  # the compact bottom sheet on phones
 
         with tabs.add_tab("Link"):  # the simulated link and the phantom (issue #15)
-            self.link = LinkTab(gui, self.gate, self.loop, robot, self.server)
+            self.link = LinkTab(gui, self.gate, self.loop, robot, self.server, self.ee_target)
 
     # ------------------------------------------------------------------ callbacks
 
