@@ -276,8 +276,8 @@ def test_browser_jog_buttons_move_the_target_on_a_phone(sandbox: Sandbox, phone_
         centres[label] = (box["x"] + box["width"] / 2, box["y"] + box["height"] / 2)
 
     def tap(label: str) -> None:
-        """A press where the button is, as a finger does, at a person's pace (viser's
-        page merges equal button messages sent within a few milliseconds)."""
+        """A press where the button is, as a finger does, at a person's pace (two
+        clicks on one button 20 ms apart were seen to count once)."""
         page.mouse.click(*centres[label])
         time.sleep(0.3)
 
