@@ -266,6 +266,35 @@ def test_switching_off_discards_the_pending_target_and_drags_send_again(
     )
 
 
+def test_with_no_delay_the_phantom_shows_only_a_pending_targets_preview(
+    sandbox: Sandbox,
+) -> None:
+    loop, gui = loop_of(sandbox), sandbox.gui
+    target, tab = gui.ee_target, gui.link
+    _settle(sandbox)
+    try:
+        loop.set_delays(up_s=0.0, down_s=0.0)
+        wait_until(lambda: not tab.phantom.visible, 5.0, "the phantom hidden (no delay)")
+        target.set_supervisory(True)
+        p = loop.snapshot.targets.p_world_ee + (0.0, -0.05, 0.0)
+        target.move(p_world_ee=p)
+        wait_until(lambda: tab.phantom.visible and tab.preview.active, 5.0, "the preview")
+        wait_until(lambda: "Phantom: preview" in tab.difference.content, 5.0, "the preview line")
+        reader = PoseReader(sandbox.robot)
+        gap0 = float(np.linalg.norm(reader.pose(loop.snapshot.q).p_world_ee - p))
+        wait_until(
+            lambda: np.linalg.norm(reader.pose(tab.phantom.q).p_world_ee - p) < gap0 - 0.01,
+            10.0,
+            "the phantom moving to the pending target",
+        )
+        assert not np.allclose(loop.snapshot.targets.p_world_ee, p)  # nothing sent
+        assert target.discard()
+        wait_until(lambda: not tab.phantom.visible and not tab.preview.active, 5.0, "hidden")
+    finally:
+        target.set_supervisory(False)
+        loop.set_delays(up_s=UP, down_s=DOWN)
+
+
 def test_jitter_and_drop_fields_reach_the_link_and_bad_values_change_nothing(
     sandbox: Sandbox, client: WsClient
 ) -> None:

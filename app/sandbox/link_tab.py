@@ -272,4 +272,9 @@ class LinkTab:
             gap = (loop.predicted_tick - telemetry.tick) * loop.dt
         diff = loop.difference() if self.active else None
         text = difference_text(diff, gap) if self.active else "Phantom: off (no delay)"
+        if self.preview is not None and self.preview.active:  # the phantom is not the prediction
+            text = (
+                "**Phantom: preview** of the pending target (what Send would do now; the "
+                f"figures below are the prediction's)\n\n{text}"
+            )
         shown.set("link_difference", self.difference, "content", text)
