@@ -18,13 +18,15 @@ import numpy as np
 import viser
 
 from space_teleop.planner.model import RobotModel
-from space_teleop.planner.types import setting_fields
 
 from ..errors import AppError
 from ..loop.presets import PRESET_NAMES, check_preset
 from ..loop.validation import solver_names
+from .ee_target import EeTarget
 from .escape import StallEscape
+from .gains import build_gains
 from .gate import ClientGate, finite_vector, matrix_from_rpy_deg, near_target, rpy_deg
+from .jog import JogTab
 from .limits_tab import LimitsTab
 from .link_tab import LinkTab
 from .number_field import NumberField
@@ -55,34 +57,6 @@ GHOST_OFF = "off"
 
 log = logging.getLogger(__name__)
 
-# PlannerSettings fields exposed as sliders: (field, label, step); the slider's range is
-# the setting's own (planner.types.setting_fields).
-GAIN_SLIDERS = (
-    ("attitude_gain", "K_b attitude gain [1/s]", 0.1),
-    ("attitude_max_rate", "max ‖ω̃‖ [rad/s]", 0.005),
-    ("ee_gain", "K_e end-effector gain [1/s]", 0.1),
-    ("ee_max_speed", "max ee speed [m/s]", 0.01),
-    ("constraint_weight", "constraint weight w_c", 0.5),
-    ("constraint_gain", "constraint gain k_c [1/s]", 0.1),
-    ("joint_limit_buffer", "joint-limit buffer [rad]", 0.01),
-    ("clearance_buffer", "clearance buffer [m]", 0.01),
-    ("damping_max", "damping λ_max", 0.005),
-)
-SWITCHES = (
-    ("attitude_enabled", "attitude task"),
-    ("joint_limits_enabled", "joint-limit constraints"),
-    ("velocity_limits_enabled", "joint-speed constraints"),
-    ("clearance_enabled", "clearance constraints"),
-    ("hard_stage", "hard stage (final bound enforcement)"),
-)
-
-
-def slider_range(field: str, step: float) -> tuple[float, float]:
-    """``(min, max)`` of a setting's slider: its accepted range (an open lower end
-    starts one step up)."""
-    info = setting_fields()[field]
-    return (info.lo if info.lo_inclusive else info.lo + step), info.hi
-
 
 class SandboxGui:
     """Builds the scene and panel on ``server``; callbacks send commands to ``loop``."""
@@ -112,6 +86,8 @@ class SandboxGui:
         self.planned = PlannedReach(loop, real_search(robot, loop.rate, getattr(loop, "h0", None)))
         self.escape = StallEscape(self.planned)  # plans when the law stalls ("Escape stalls")
         self.scene.on_ee_edit = lambda: self.planned.cancel("the target was dragged")
+        self.ee_target = EeTarget(loop)  # continuous or supervisory (the Link tab's switch)
+        self.scene.ee_target = self.ee_target
         self.scene.wire_gizmos(self.gate, loop, self.shown, self.last_edit)
         self._build_panel()
         self.publisher = Publisher(self, publish_rate)
@@ -209,17 +185,14 @@ class SandboxGui:
                 on(self.show_grid, self._on_view)
                 on(self.show_shadows, self._on_view)
             with gui.add_folder("Gains and weights", expand_by_default=False):
-                self.gain_handles: dict[str, Any] = {}
-                for field, label, step in GAIN_SLIDERS:
-                    lo, hi = slider_range(field, step)
-                    value = float(np.clip(getattr(snap.settings, field), lo, hi))
-                    handle = gui.add_slider(label, lo, hi, step, value)
-                    on(handle, self._setting_callback(field, handle))
-                    self.gain_handles[field] = handle
-                for field, label in SWITCHES:
-                    handle = gui.add_checkbox(label, bool(getattr(snap.settings, field)))
-                    on(handle, self._setting_callback(field, handle))
-                    self.gain_handles[field] = handle
+                self.gain_handles = build_gains(gui, self.gate, self.loop, snap.settings)
+
+        with tabs.add_tab("Jog"):  # ± steps of the ee target (phones, touch screens)
+            self.jog = JogTab(
+                gui, self.gate, self.ee_target, lambda: self.loop.snapshot.q[0:3],
+                lambda: self.planned.cancel("the target was jogged"),
+            )  # fmt: skip
+            self.numbers.update(self.jog.numbers)  # its step field: settled, checked as these
 
         with tabs.add_tab("Limits"):
             self.limits = LimitsTab(gui, self.gate, self.loop, robot, self.last_edit)
@@ -244,7 +217,7 @@ class SandboxGui:
         self.phone_layout = add_phone_layout(gui)  # the compact bottom sheet on phones
 
         with tabs.add_tab("Link"):  # the simulated link and the phantom (issue #15)
-            self.link = LinkTab(gui, self.gate, self.loop, robot, self.server)
+            self.link = LinkTab(gui, self.gate, self.loop, robot, self.server, self.ee_target)
 
     # ------------------------------------------------------------------ callbacks
 
@@ -297,6 +270,7 @@ class SandboxGui:
             self.publisher.clear_history()
             self.last_edit.clear()
             self.scene.interrupt_drags()
+            self.ee_target.forget()
 
     def _number_field(
         self, key: str, label: str, values: Any, decimals: int, callback: Callable[[Any], None]
@@ -355,11 +329,11 @@ class SandboxGui:
         def send(values: np.ndarray) -> None:
             # Components the user did not touch keep their exact value (the field rounds).
             finite_vector(values, "target 'p_world_ee' position")
-            target = self.loop.snapshot.targets.p_world_ee.copy()
+            target = self.ee_target.shown().p_world_ee.copy()  # pending, or commanded
             changed = np.abs(values - shown) > 1e-9
             target[changed] = values[changed]
             near_target(target, self.loop.snapshot.q[0:3], "the end-effector target")
-            self.loop.update_targets(p_world_ee=target)
+            self.ee_target.move(p_world_ee=target)
 
         self._apply_typed("ee_position", event, typed, send)
 
@@ -369,8 +343,11 @@ class SandboxGui:
             return
 
         def send(values: np.ndarray) -> None:
-            rpy = finite_vector(values, "roll, pitch, yaw")
-            self.loop.update_targets(**{field: matrix_from_rpy_deg(rpy)})
+            R = matrix_from_rpy_deg(finite_vector(values, "roll, pitch, yaw"))
+            if field == "R_world_ee":  # continuous or supervisory
+                self.ee_target.move(R_world_ee=R)
+            else:
+                self.loop.update_targets(**{field: R})
 
         self._apply_typed(key, event, typed, send)
 
@@ -437,17 +414,6 @@ class SandboxGui:
         solver = None if value == GHOST_OFF else value
         if not self.gate.command(event, self.loop.set_ghost_solver, solver):
             self.ghost_solver.value = shown_ghost()
-
-    def _setting_callback(self, field: str, handle: Any) -> Callable[[viser.GuiEvent], None]:
-        def callback(event: viser.GuiEvent) -> None:
-            if self.gate.spectator(event):
-                handle.value = type(handle.value)(getattr(self.loop.snapshot.settings, field))
-                return
-            if not self.gate.command(event, self.loop.update_settings, **{field: handle.value}):
-                # Keep the last valid value (the loop kept it too).
-                handle.value = type(handle.value)(getattr(self.loop.snapshot.settings, field))
-
-        return callback
 
     # ------------------------------------------------------------------ clients
 
