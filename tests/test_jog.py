@@ -17,6 +17,7 @@ from space_teleop.app.sandbox.jog import (
     MINUS,
     STEP_DEFAULT_MM,
     JogError,
+    JogTab,
     check_step_mm,
     jog_position,
     parse_button,
@@ -295,3 +296,44 @@ def test_browser_jog_buttons_move_the_target_on_a_phone(sandbox: Sandbox, phone_
     )
     assert sandbox.gui.jog.presses == presses + 3
     page.get_by_text(f"Target ({wanted[0]:.3f}, {wanted[1]:.3f}").first.wait_for(timeout=5_000)
+
+
+def test_two_buttons_pressed_at_once_both_count():
+    """viser runs each button's callback in its thread pool: a +x and a −z press handled
+    at once must give both steps (a jog reads the target and moves it uninterrupted)."""
+    import threading
+    from types import SimpleNamespace
+
+    from space_teleop.app.sandbox.ee_target import EeTarget
+
+    p0 = np.array([1.0, 0.0, 0.5])
+    loop = SimpleNamespace(snapshot=SimpleNamespace(targets=SimpleNamespace()))
+    loop.snapshot.targets.p_world_ee, loop.snapshot.targets.R_world_ee = p0.copy(), np.eye(3)
+
+    def update_targets(p_world_ee, R_world_ee) -> None:  # an instant loop
+        loop.snapshot.targets.p_world_ee, loop.snapshot.targets.R_world_ee = p_world_ee, R_world_ee
+
+    loop.update_targets = update_targets
+    jog = JogTab.__new__(JogTab)
+    jog.target, jog.frame = EeTarget(loop), SimpleNamespace(value="world")
+    jog.step = SimpleNamespace(shown=np.array([10.0]))
+    jog._base_position, jog._on_jog, jog.presses = (lambda: np.zeros(3)), None, 0
+    shown, first_read = jog.target.shown, threading.Event()
+
+    def slow_shown():
+        pose = shown()
+        if not first_read.is_set():
+            first_read.set()
+            time.sleep(0.2)  # the GIL lost between reading the target and moving it
+        return pose
+
+    jog.target.shown = slow_shown
+    a = threading.Thread(target=jog.jog, args=("+x",))
+    a.start()
+    assert first_read.wait(5.0)
+    b = threading.Thread(target=jog.jog, args=(f"{MINUS}z",))
+    b.start()
+    a.join(5.0)
+    b.join(5.0)
+    np.testing.assert_allclose(loop.snapshot.targets.p_world_ee, p0 + [0.010, 0.0, -0.010])
+    assert jog.presses == 2

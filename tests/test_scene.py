@@ -45,7 +45,7 @@ class _Loop:
 
 
 def _wired(gizmo: _SlowGizmo, loop: _Loop) -> None:
-    scene = SimpleNamespace(dragging={}, stale_drags=set(), on_ee_edit=None)
+    scene = SimpleNamespace(dragging={}, stale_drags=set(), on_ee_edit=None, ee_target=None)
     scene.revert_gizmo = lambda key: None
     gate = SimpleNamespace(
         roles=SimpleNamespace(may_drive=lambda client_id: True),

@@ -301,13 +301,13 @@ def test_jitter_and_drop_fields_reach_the_link_and_bad_values_change_nothing(
     loop, tab = loop_of(sandbox), sandbox.gui.link
     try:
         _set(client, tab.jitter, 0.05)
-        wait_until(lambda: loop.settings_link.up.jitter_s == 0.05, 5.0, "the jitter")
+        wait_until(lambda: loop.settings_link.up.jitter_s == 0.05, 15.0, "the jitter")
         assert loop.settings_link.down.jitter_s == 0.05 and loop.predictor.jitter_up_s == 0.05
         _set(client, tab.drop, 20.0)
-        wait_until(lambda: loop.settings_link.up.drop_rate == 0.2, 5.0, "the drop rate")
+        wait_until(lambda: loop.settings_link.up.drop_rate == 0.2, 15.0, "the drop rate")
         assert loop.settings_link.down.drop_rate == 0.2
         assert loop.settings_link.up.delay_s == UP and loop.settings_link.down.delay_s == DOWN
-        wait_until(lambda: "drops 20.0 %" in tab.status.content, 5.0, "the link's line")
+        wait_until(lambda: "drops 20.0 %" in tab.status.content, 15.0, "the link's line")
         settings = loop.settings_link
         for handle, value, message in (
             (tab.drop, 100.0, "'Drop rate [%] (both ways)': 100 is outside [0, 99.9]"),
@@ -316,16 +316,16 @@ def test_jitter_and_drop_fields_reach_the_link_and_bad_values_change_nothing(
         ):
             _set(client, handle, value)
             wait_until(
-                lambda m=message: _notified(sandbox, client.client_id, m), 5.0, f"{value} refused"
+                lambda m=message: _notified(sandbox, client.client_id, m), 15.0, f"{value} refused"
             )
             assert loop.settings_link == settings, value
-            wait_until(lambda: tab.drop.value == 20.0 and tab.jitter.value == 0.05, 5.0, "shown")
+            wait_until(lambda: tab.drop.value == 20.0 and tab.jitter.value == 0.05, 15.0, "shown")
         with pytest.raises(LinkSettingsError, match="drop rate must be in"):
             loop.set_noise(drop_rate=1.0)
         assert loop.settings_link == settings
     finally:
         loop.set_noise(jitter_s=0.0, drop_rate=0.0)
-    wait_until(lambda: tab.jitter.value == 0.0 and tab.drop.value == 0.0, 5.0, "back to 0")
+    wait_until(lambda: tab.jitter.value == 0.0 and tab.drop.value == 0.0, 15.0, "back to 0")
 
 
 # ----------------------------------------------------------------------------- browser

@@ -81,6 +81,13 @@ class EeTarget:
 
     # ------------------------------------------------------------------ reading
 
+    @property
+    def lock(self) -> threading.RLock:
+        """Held across a read of :meth:`shown` and the :meth:`move` made from it (a jog),
+        so that two edits at once (two buttons' callbacks run in viser's thread pool)
+        both count."""
+        return self._lock
+
     def _loop_pose(self) -> EePose:
         t = self.loop.snapshot.targets
         return _pose(t.p_world_ee, t.R_world_ee)

@@ -138,14 +138,15 @@ class JogTab:
     def jog(self, label: str) -> np.ndarray:
         """Apply the button ``label`` (``"+x"``, ``"−y"``, …); the new target [m]."""
         axis, sign = parse_button(label)
-        pose = self.target.shown()
-        frame = self.frame.value
-        p = jog_position(pose.p_world_ee, pose.R_world_ee, axis, sign, self.step_mm, frame)
-        near_target(p, self._base_position(), "the jogged end-effector target")
-        if self._on_jog is not None:
-            self._on_jog()
-        self.target.move(p_world_ee=p, R_world_ee=pose.R_world_ee)
-        self.presses += 1
+        with self.target.lock:  # from the target as it is to the moved one, uninterrupted
+            pose = self.target.shown()
+            frame = self.frame.value
+            p = jog_position(pose.p_world_ee, pose.R_world_ee, axis, sign, self.step_mm, frame)
+            near_target(p, self._base_position(), "the jogged end-effector target")
+            if self._on_jog is not None:
+                self._on_jog()
+            self.target.move(p_world_ee=p, R_world_ee=pose.R_world_ee)
+            self.presses += 1
         return p
 
     def _on_press(self, event: Any) -> None:
