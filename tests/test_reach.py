@@ -86,3 +86,65 @@ def test_search_stops_at_the_law_when_it_succeeds(space_robot, near_target):
                          move=2.0, hold=1.0, candidates=3)  # fmt: skip
     assert found.candidate == 0 and found.tried == 1 and found.bias is None
     assert found.result == found.law_alone
+
+
+def _P(robot, x_map, theta):
+    """Reaction-null-space projector at ``θ`` with the base attitude and the CoM held."""
+    from space_teleop.planner.kinematics import compute_kinematics
+
+    return compute_kinematics(robot, x_map.configuration(theta)).free_floating.P
+
+
+def _flow(robot, x_map, theta, v0, s, steps=20):
+    """``θ`` moved by ``s`` along the field ``P(θ) v0`` (RK4): the attitude stays held."""
+    h = s / steps
+    for _ in range(steps):
+        k1 = _P(robot, x_map, theta) @ v0
+        k2 = _P(robot, x_map, theta + h / 2 * k1) @ v0
+        k3 = _P(robot, x_map, theta + h / 2 * k2) @ v0
+        k4 = _P(robot, x_map, theta + h * k3) @ v0
+        theta = theta + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+    return theta
+
+
+def test_the_law_stalls_at_a_fold_no_local_motion_gets_past(space_robot):
+    """The README's 'why the law stops': seed 0's fifth target, missed by > 5 cm. Where
+    `hybrid` ends, J_x restricted to the reaction null space D has lost a direction u
+    (σ₃ < 1e-3 of σ₁ ~ 1) and the error lies along it; moving along the flow of any
+    direction that J_x barely sees (the kernel inside D) never brings the end effector
+    toward the target along u (a local maximum of the reach, to within 0.05 mm at 0.3 rad),
+    and the Lie brackets of D's fields move it along u by < 0.02 m/rad²."""
+    robot = space_robot
+    q0 = robot.q_home()
+    target = sample_targets(robot, 5, seed=0)[4]
+    planner, sim = Planner(robot), Simulator(robot)
+    history: list[np.ndarray] = []
+    result = run_reach(planner, sim, q0, target.p_world_ee, history=history)
+    assert result.end_error > 0.05  # the stall (60.8 mm when measured)
+    q = q0.copy()
+    for dtheta in np.vstack(history):
+        q = sim.step(q, dtheta, 1e-3)
+    x_map = FixedAttitudeMap(robot, q0)
+    theta = robot.theta(q)
+    x = x_map(theta)
+    assert np.linalg.norm(x - target.p_world_ee) == pytest.approx(result.end_error, rel=1e-3)
+    n, h = robot.n, 1e-6
+    J_x = np.array([(x_map(theta + h * e) - x_map(theta - h * e)) / (2 * h) for e in np.eye(n)]).T
+    B = np.linalg.svd(_P(robot, x_map, theta))[0][:, : n - 3]  # orthonormal basis of D
+    U, sigma, Vt = np.linalg.svd(J_x @ B)
+    error = target.p_world_ee - x
+    u = U[:, 2] * np.sign(U[:, 2] @ error)
+    assert sigma[2] < 1e-3 * sigma[0]
+    assert u @ error > 0.99 * np.linalg.norm(error)
+    kernel = B @ Vt[2:].T  # (n, 2): what J_x barely sees inside D
+    for angle in np.linspace(0.0, np.pi, 6, endpoint=False):
+        v0 = kernel @ np.array([np.cos(angle), np.sin(angle)])
+        for s in (0.3, -0.3):
+            gain = u @ (x_map(_flow(robot, x_map, theta, v0, s)) - x)
+            assert gain < 5e-5, (angle, s, gain)
+    dP = [(_P(robot, x_map, theta + 1e-5 * e) - _P(robot, x_map, theta - 1e-5 * e)) / 2e-5
+          for e in np.eye(n)]  # fmt: skip
+    P = _P(robot, x_map, theta)
+    DX = [np.array([dP[k][:, b] for k in range(n)]).T for b in range(n)]  # ∂X_b/∂θ
+    brackets = [DX[b] @ P[:, a] - DX[a] @ P[:, b] for a in range(n) for b in range(a + 1, n)]
+    assert max(abs(u @ J_x @ br) for br in brackets) < 0.02  # [m/rad²]
