@@ -51,7 +51,7 @@ from space_teleop.planner.model import RobotModel
 from space_teleop.planner.types import PlannerSettings, Targets
 
 from ..loop.control import ControlLoop
-from ..loop.messages import Command, Motion, Snapshot
+from ..loop.messages import Command, Motion, Snapshot, starts_motion
 from ..loop.presets import make_preset
 from ..loop.robot import PlannerFactory
 
@@ -101,11 +101,6 @@ class Telemetry(NamedTuple):
     motion: MotionState | None
 
 
-def starts_motion(command: Command) -> bool:
-    """``command`` starts a target motion (a preset, or a motion that is not None)."""
-    return command.name == "preset" or (command.name == "motion" and command.args[0] is not None)
-
-
 def motion_of(command: Command) -> Motion:
     """A motion equal to the one ``command`` starts, of its own (a preset is rebuilt, a
     motion object copied: a tabulated program caches per start and must not be shared)."""
@@ -128,8 +123,9 @@ class RobotEnd:
         self._motion: object = loop._motion  # the loop's motion object we know of
         self._motion_id = 0  # the command that started it (0: none, or not ours)
 
-    def take(self, sent: SentCommand) -> None:
-        self.loop.submit(sent.command)
+    def take(self, sent: SentCommand, origin: object = None) -> None:
+        """Queue ``sent`` for the loop's next tick (``origin``: for a recording)."""
+        self.loop.submit(sent.command, origin)
         self.last_command_id = sent.id
         if starts_motion(sent.command):
             self._starters.append(sent.id)

@@ -10,6 +10,7 @@ import time
 import numpy as np
 
 from ..loop.control import ControlLoop
+from ..loop.record import LinkOrigin
 from .model import Channel, ChannelSettings, LinkSettingsError
 from .predictor import RobotEnd, SentCommand, Telemetry, tick_deadline
 
@@ -36,6 +37,7 @@ class RobotLink:
         self.tick = 0  # the robot's clock: ticks run (paused ones included)
         self._newest_id = 0  # highest packet id received (a resend after a restart)
         self._last_sent_s = 0.0  # [s]
+        self._delay_of: dict[int, float] = {}  # packet id -> its uplink delay [s] (in flight)
 
     def start(self, tick: int, last_command_id: int) -> None:
         """Continue another loop process's clock and acknowledgements (a restart)."""
@@ -49,6 +51,7 @@ class RobotLink:
             return
         self._newest_id = sent.id
         self.uplink.settings = up
+        self._delay_of[sent.id] = up.delay_s
         t = max(float(sent.t_sent_s), self._last_sent_s)
         self._last_sent_s = t
         try:
@@ -66,7 +69,10 @@ class RobotLink:
 
     def before_tick(self) -> None:
         for sent in self.uplink.deliver(tick_deadline(self.tick, self.dt)):
-            self.end.take(sent)
+            delay = self._delay_of.pop(sent.id, float("nan"))
+            if len(self._delay_of) > 10_000:  # dropped packets never arrive: forget old ones
+                self._delay_of = {k: v for k, v in self._delay_of.items() if k > sent.id}
+            self.end.take(sent, LinkOrigin(sent.id, float(sent.t_sent_s), delay, self.tick))
 
     def telemetry(self) -> tuple[Telemetry, float]:
         """The telemetry now, with the wall time it was made (``time.monotonic``)."""

@@ -25,6 +25,8 @@ log = logging.getLogger(__name__)
 STOP = Command("stop")
 HANDOVER = Command("handover")  # stop and send the final snapshot (a faster loop takes over)
 RESET_STATS = Command("reset_stats")
+RECORD_STOP = Command("record_stop")  # end the session recording (its last chunk comes back)
+# Command("record_start", (recording_id,)): record from the next tick (app/loop/record.py)
 
 
 def load_spec(robot: RobotModel) -> LoadSpec:
@@ -94,6 +96,10 @@ def child_main(
             loop.request_stop()
         elif command == RESET_STATS:
             loop.reset_stats()
+        elif command.name == "record_start":
+            loop.start_recording(command.args[0], lambda chunk: out.put(("record", chunk)))
+        elif command == RECORD_STOP:
+            loop.stop_recording()
         elif link is not None and command.name == "link":
             link.receive(*command.args)
         else:
@@ -165,6 +171,7 @@ def child_main(
         log.warning("control loop process: %s; exiting", why)
         logging.shutdown()
         os._exit(0)  # nobody to report to; the slow interpreter teardown is skipped too
+    loop.stop_recording(why or "the loop process stopped")  # its last chunk, if recording
     out.put(("stats", loop.stats()))
     if link is not None:
         out.put(("telemetry", link.telemetry()))  # what it took, for the next child

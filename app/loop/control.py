@@ -31,7 +31,8 @@ from space_teleop.planner.types import PlannerSettings, validate_targets
 
 from ..errors import LoopError
 from .commands import LoopCommands
-from .messages import Command, Commands, Motion, Notice, Snapshot, queue
+from .messages import Command, Commands, Motion, Notice, Snapshot, queue, starts_motion
+from .record import StepChunk, StepRecorder, record_start
 from .robot import PlannerFactory, PlannerLike, SimulatedRobot, real_planner_factory
 from .scheduler import run_fixed_rate, try_realtime_priority
 from .statistics import LoopStats, TickStatistics
@@ -76,6 +77,7 @@ class ControlLoop(LoopCommands):
 
         self._lock = threading.Lock()
         self._cmd = Commands()
+        self._raw: list[tuple[Command, Any]] = []  # the same commands as sent (a recording's)
         self._pending = False  # a command is queued (read without the lock: a tick late at worst)
         self._thread: threading.Thread | None = None
         self._stop = threading.Event()
@@ -88,6 +90,9 @@ class ControlLoop(LoopCommands):
         self._motion: Motion | None = None
         self._motion_start = 0.0
         self._motion_base = self.targets
+        self._motion_command: Command | None = None  # the command that started the motion
+        self.recorder: StepRecorder | None = None  # a session recording (:mod:`.record`)
+        self._record_requests: list[tuple[Any, ...]] = []  # start/stop at the next tick
         self._notice: Notice | None = None
         self._notice_seq = 0
         self._momentum_residual = 0.0
@@ -107,11 +112,40 @@ class ControlLoop(LoopCommands):
 
     # ------------------------------------------------------------------ commands
 
-    def submit(self, command: Command) -> None:
-        """Queue a validated command for the next tick (any thread)."""
+    def submit(self, command: Command, origin: Any = None) -> None:
+        """Queue a validated command for the next tick (any thread); ``origin``: where it
+        came from, for a recording (a :class:`~.record.LinkOrigin`, or None)."""
         with self._lock:
             queue(self._cmd, command)
+            self._raw.append((command, origin))
             self._pending = True
+
+    # ------------------------------------------------------------------ recording
+
+    def start_recording(self, recording_id: int, emit: Callable[[StepChunk], None]) -> None:
+        """Record every step and command from the next tick on (:mod:`.record`); the
+        chunks go to ``emit`` in the loop's thread. With the loop thread running the
+        switch happens at its next tick, else at once (a tick boundary either way)."""
+        self._switch_recording(("start", int(recording_id), emit))
+
+    def stop_recording(self, why: str = "stopped") -> None:
+        """End a recording (its last chunk goes to ``emit``); nothing if none runs."""
+        self._switch_recording(("stop", why))
+
+    def _switch_recording(self, request: tuple[Any, ...]) -> None:
+        if self.running and threading.current_thread() is not self._thread:
+            with self._lock:  # the loop thread takes it at its next tick
+                self._record_requests.append(request)
+            return
+        if request[0] == "start":
+            if self.recorder is not None:
+                self.recorder.finish("replaced by a new recording")
+            _, recording_id, emit = request
+            start = record_start(self)
+            self.recorder = StepRecorder(recording_id, emit, start, self.robot.nq, self.robot.n)
+        elif self.recorder is not None:
+            recorder, self.recorder = self.recorder, None
+            recorder.finish(request[1])
 
     def reset_stats(self) -> None:
         """Forget the stall maximum and the counters (e.g. after start-up)."""
@@ -149,7 +183,10 @@ class ControlLoop(LoopCommands):
             return 0
         with self._lock:
             cmd, self._cmd = self._cmd, Commands()
+            raw, self._raw = self._raw, []
             self._pending = False
+        if self.recorder is not None:
+            self.recorder.taken(raw, self.t_sim)
         self._settings_copy = None  # settings may change below: copy them again
         if cmd.reset:
             self._guard(self._do_reset)
@@ -176,6 +213,7 @@ class ControlLoop(LoopCommands):
             self._motion = cmd.motion
             self._motion_start = self.t_sim
             self._motion_base = self.targets.copy()
+            self._motion_command = next((c for c, _ in reversed(raw) if starts_motion(c)), None)
         if cmd.paused is not None:
             self.paused = cmd.paused
         return cmd.single_steps
@@ -221,6 +259,7 @@ class ControlLoop(LoopCommands):
                 self.post_notice("motion", f"motion stopped: {type(exc).__name__}: {exc}")
                 self._motion = None
         previous_error = self.main.error
+        q_before = self.main.q  # advance() replaces q (never changes it in place)
         self._stats.errors += self.main.advance(self.targets, self.dt)
         if self.main.error is not None and self.main.error != previous_error:
             self.post_notice("planner", f"{self.main.error} (arm held)")
@@ -235,9 +274,21 @@ class ControlLoop(LoopCommands):
                 log.debug("teaching() failed: %s", exc)
         if self.steps % self._momentum_every == 0:
             self._momentum_residual = self.main.momentum_residual()
+        recorder = self.recorder
+        if recorder is not None:
+            main = self.main
+            recorder.step(
+                (self.steps - 1) * self.dt, q_before, main.dtheta, main.result, self.targets,
+                self._momentum_residual, main.planner.lower, main.planner.upper,
+            )  # fmt: skip
 
     def _tick(self, now: float) -> None:
         """One loop tick: commands, maybe a step, statistics, snapshot."""
+        if self._record_requests:
+            with self._lock:
+                requests, self._record_requests = self._record_requests, []
+            for request in requests:
+                self._switch_recording(request)
         single = self._apply_commands()
         t_start = time.perf_counter()
         if not self.paused:
@@ -248,6 +299,8 @@ class ControlLoop(LoopCommands):
                 self._step_once()
         self._stats.tick(now, time.perf_counter() - t_start, self.paused)
         self._snapshot = self._make_snapshot()
+        if self.recorder is not None:
+            self.recorder.tick_done()
 
     def _make_snapshot(self) -> Snapshot:
         main = self.main
@@ -293,6 +346,7 @@ class ControlLoop(LoopCommands):
         self._motion = None
         self.paused = bool(snap.paused)
         self.steps = int(round(snap.t / self.dt))
+        self._momentum_residual = float(snap.momentum_residual)  # until the next check
         self.ghost = None
         self._settings_copy = None
         if snap.ghost is not None:

@@ -111,6 +111,11 @@ QUEUE: dict[str, Callable[..., None]] = {
 }
 
 
+def starts_motion(command: Command) -> bool:
+    """``command`` starts a target motion (a preset, or a motion that is not None)."""
+    return command.name == "preset" or (command.name == "motion" and command.args[0] is not None)
+
+
 def queue(commands: Commands, command: Command) -> None:
     """Record a validated ``command`` in the pending ``commands``."""
     QUEUE[command.name](commands, *command.args)

@@ -40,7 +40,7 @@ from space_teleop.planner.model import RobotModel
 from space_teleop.planner.types import PlannerSettings
 
 from ..errors import LoopError
-from .child import HANDOVER, RESET_STATS, STOP, child_main, load_spec
+from .child import HANDOVER, RECORD_STOP, RESET_STATS, STOP, child_main, load_spec
 from .commands import LoopCommands
 from .messages import Command, Motion, Notice, Snapshot
 from .robot import PlannerFactory
@@ -122,6 +122,10 @@ class _Child:
             elif kind == "stats":
                 if self.owner._active is self:
                     self.owner._stats = value
+            elif kind == "record":  # a session recording's chunk (app/loop/record.py)
+                sink = self.owner._record_sink
+                if sink is not None:
+                    sink(value)
             elif kind == "final":
                 self.final = value
                 self.final_event.set()
@@ -211,6 +215,7 @@ class LoopProcess(LoopCommands):
         self._send_lock = threading.RLock()
         self._closing = threading.Event()
         self._supervisor: threading.Thread | None = None
+        self._record_sink: Any = None  # receives a recording's chunks (reader threads)
 
     # --- reading ----------------------------------------------------------------------
     @property
@@ -267,6 +272,17 @@ class LoopProcess(LoopCommands):
 
     def reset_stats(self) -> None:
         self.submit(RESET_STATS)
+
+    def start_recording(self, recording_id: int, emit: Any) -> None:
+        """Record in the loop process from its next tick; its chunks go to ``emit``
+        (:class:`~.record.StepChunk`, called in a reader thread). Out of band: never
+        delayed by a simulated link."""
+        self._record_sink = emit
+        LoopProcess.submit(self, Command("record_start", (int(recording_id),)))
+
+    def stop_recording(self, why: str = "stopped") -> None:
+        """End the recording; its last chunk follows through ``emit``."""
+        LoopProcess.submit(self, RECORD_STOP)
 
     # --- process ----------------------------------------------------------------------
     def start(self, realtime: bool = False, timeout: float = 60.0) -> None:
