@@ -298,11 +298,11 @@ def write_outputs(result: RunResult, tmp: Path, title: str, plots: bool = True) 
 # ----------------------------------------------------------------------------- CLI
 
 
-def add_run_options(parser: argparse.ArgumentParser) -> None:
+def add_run_options(parser: argparse.ArgumentParser, scenario_required: bool = True) -> None:
     """What one scenario run takes: scenario, algorithm, duration, rate, robot, --out."""
     parser.add_argument(
         "--scenario",
-        required=True,
+        required=scenario_required,
         help=f"built-in name ({', '.join(BUILTIN)}), its number 1–6, or a scenario file",
     )
     add_algorithm_option(parser)
@@ -313,7 +313,14 @@ def add_run_options(parser: argparse.ArgumentParser) -> None:
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    add_run_options(parser)
+    add_run_options(parser, scenario_required=False)
+    parser.add_argument(
+        "--replay",
+        type=Path,
+        metavar="FILE",
+        help="instead of a scenario: replay a session recording's commands.json (or its "
+        "folder) headless; --algorithm, --duration, --rate, --every, --engine do not apply",
+    )
     parser.add_argument("--every", type=int, default=1, help="record every N-th step")
     parser.add_argument("--fps", type=float, default=30.0, help="recording frame rate")
     parser.add_argument("--no-recording", action="store_true", help="skip recording.viser")
@@ -328,6 +335,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    if args.replay is not None:
+        if args.scenario is not None:
+            raise AppError("simulate takes --scenario or --replay, not both")
+        from .replay import run_replay
+
+        return run_replay(args, load_robot(args))
+    if args.scenario is None:
+        raise AppError("simulate needs --scenario NAME (or --replay FILE)")
     scenario = load_scenario(args.scenario)
     robot = load_robot(args)
     tmp = prepare_out(args.out)
