@@ -129,6 +129,8 @@ class LinkedLoop(LoopProcess):
         self._poses = PoseReader(robot)
         self.predicted: Snapshot | None = None  # the phantom's last state (predict())
         self.predicted_tick = -1
+        # (wall time [s, time.time()], robot clock [s], up [s], down [s]) of each change
+        self.delay_log: deque[tuple[float, float, float, float]] = deque(maxlen=10_000)
 
     # --- settings ---------------------------------------------------------------------
     @property
@@ -147,6 +149,7 @@ class LinkedLoop(LoopProcess):
             )
             self.settings_link = LinkSettings(up, down, old.seed)
             self._down.settings = down
+            self.delay_log.append((time.time(), self.now_s(), up.delay_s, down.delay_s))
             if up.delay_s != self.predictor.delay_up_s:
                 self.predictor.delay_up_s = up.delay_s
                 self.predictor.restart_from_latest()

@@ -32,6 +32,7 @@ from .phone import add_phone_layout
 from .planned import PlannedReach, real_search
 from .plots import build_plots, plot_specs
 from .publisher import Publisher
+from .record_panel import SessionRecording
 from .roles import Roles
 from .scene import Scene, Shown
 from .teaching import TeachingTab
@@ -94,8 +95,10 @@ class SandboxGui:
         robot: RobotModel,
         roles: Roles,
         publish_rate: float = 30.0,
+        runs_dir: Any = None,
     ) -> None:
         self.server = server
+        self.runs_dir = runs_dir  # where session recordings go (None: ./runs)
         self.loop = loop
         self.robot = robot
         self.roles = roles
@@ -158,6 +161,7 @@ class SandboxGui:
             on(self.pose_task, self._on_pose_task)
             buttons = gui.add_button_group("Run", ("Pause", "Resume", "Step", "Reset"))
             on(buttons, self._on_run_button, "on_click")
+            self.recording = SessionRecording(gui, self.gate, self.loop, robot, self.runs_dir)
             t = snap.targets
             with gui.add_folder("End-effector target"):
                 self.ee_position = self._number_field(

@@ -13,6 +13,7 @@ import logging
 import signal
 import sys
 import time
+from pathlib import Path
 from types import FrameType
 
 import viser
@@ -32,6 +33,7 @@ from ..options import add_algorithm_option, add_rate_option, add_robot_options, 
 from .inbound import InboundGate
 from .net import check_port_free
 from .panel import SandboxGui
+from .record_panel import DEFAULT_RUNS_DIR
 from .roles import Roles
 from .viser_internals import bounded_http_paths, remove_share_url_handlers
 
@@ -84,6 +86,7 @@ class Sandbox:
         max_restarts: int = MAX_RESTARTS,
         verbose: bool = False,
         link: LinkSettings | None = None,
+        runs_dir: Path | None = None,
     ) -> None:
         if not (0 < publish_rate <= 120):
             raise AppError(f"publish rate must be in (0, 120] Hz, got {publish_rate}")
@@ -99,6 +102,7 @@ class Sandbox:
         self.verbose = verbose
         self.switch_interval = switch_interval
         self.realtime = realtime
+        self.runs_dir = Path(DEFAULT_RUNS_DIR if runs_dir is None else runs_dir)
         names = solver_names()
         if names and algorithm not in names:
             raise AppError(f"unknown algorithm '{algorithm}' (known: {', '.join(names)})")
@@ -164,7 +168,9 @@ class Sandbox:
         self.server = server
         refuse_share_requests(server)
         try:
-            self.gui = SandboxGui(server, self.loop, self.robot, self.roles, self.publish_rate)
+            self.gui = SandboxGui(
+                server, self.loop, self.robot, self.roles, self.publish_rate, self.runs_dir
+            )
             self.inbound = InboundGate.install(server, self.gui)
         except Exception:
             server.stop()
@@ -181,6 +187,7 @@ class Sandbox:
         """Stop the publisher, tell the browsers, stop the loop and the server (frees the
         port)."""
         if self.gui is not None:
+            self.gui.recording.shutdown()  # a recording in progress is ended and written
             self.gui.publisher.stop()
             self.gui.planned.cancel("the server stops")  # a running search's result is dropped
             if self.server is not None and self.gui.show_stopped():
@@ -224,6 +231,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         default=MAX_RESTARTS,
         help=f"restarts of a control loop process that died before the server gives up "
         f"and exits with status {EXIT_LOOP_FAILED} (default {MAX_RESTARTS})",
+    )
+    parser.add_argument(
+        "--runs-dir",
+        type=Path,
+        default=DEFAULT_RUNS_DIR,
+        metavar="DIR",
+        help="where the panel's Record button saves sessions (default ./runs; created "
+        "when the first one is saved)",
     )
     add_link_options(parser)
 
@@ -269,6 +284,7 @@ def run(args: argparse.Namespace) -> int:
         max_restarts=args.max_restarts,
         verbose=False,
         link=link_settings(args) if link_given(args) else None,
+        runs_dir=args.runs_dir,
     )
     for signum in (signal.SIGTERM, signal.SIGHUP):
         signal.signal(signum, _raise_stop)
