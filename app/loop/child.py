@@ -53,6 +53,7 @@ def child_main(
     parent_pid: int,
     link_seed: int | None = None,
     link_dt: float | None = None,
+    record_out: Any = None,
 ) -> None:
     """The loop process: build the loop, report ready, wait for ``go``, run, report.
 
@@ -60,7 +61,8 @@ def child_main(
     (:class:`~..link.live.RobotLink`): commands come as ``link`` packets and are taken
     at their arrival tick, telemetry replaces the snapshots; ``link_dt`` [s] is the link
     clock's tick (the server's loop period: an interpreted loop at a lower rate advances
-    it by several ticks per step).
+    it by several ticks per step). ``record_out``: a queue of its own for a session
+    recording's chunks (not behind the snapshots; None: they go on ``out``).
     """
     # Ctrl-C reaches the whole process group, a service manager may signal every
     # process: the server decides and stops us (we also go when it is gone).
@@ -83,6 +85,12 @@ def child_main(
     out.put(("ready", loop.snapshot))
     state = {"ticks": 0, "last_stats": time.perf_counter(), "why": ""}
 
+    def emit_chunk(chunk: Any) -> None:
+        if record_out is not None:
+            record_out.put(chunk)
+        else:
+            out.put(("record", chunk))
+
     def parent_gone(why: str) -> None:
         state["why"] = why
         out.cancel_join_thread()  # nobody reads any more: never block the exit on it
@@ -97,7 +105,7 @@ def child_main(
         elif command == RESET_STATS:
             loop.reset_stats()
         elif command.name == "record_start":
-            loop.start_recording(command.args[0], lambda chunk: out.put(("record", chunk)))
+            loop.start_recording(command.args[0], emit_chunk)
         elif command == RECORD_STOP:
             loop.stop_recording()
         elif link is not None and command.name == "link":
@@ -176,7 +184,8 @@ def child_main(
     if link is not None:
         out.put(("telemetry", link.telemetry()))  # what it took, for the next child
     out.put(("final" if why == "handover" else "stopped", loop.snapshot))
-    out.close()
-    out.join_thread()  # delivered; skip the interpreter's slow teardown (numba, pinocchio)
+    for queue in (out, record_out) if record_out is not None else (out,):
+        queue.close()
+        queue.join_thread()  # delivered; skip the interpreter's slow teardown (numba, pinocchio)
     logging.shutdown()
     os._exit(0)

@@ -70,6 +70,7 @@ class _Child:
         self.started_at = time.monotonic()
         receive, self.send = _CONTEXT.Pipe(duplex=False)
         self.out = _CONTEXT.Queue()
+        self.record_out = _CONTEXT.Queue()  # a session recording's chunks (app/loop/record.py)
         robot = owner.robot
         spec = load_spec(robot)
         kwargs = dict(owner._kwargs, rate=rate)
@@ -77,7 +78,11 @@ class _Child:
         self.process = _CONTEXT.Process(
             target=child_main,
             args=(spec, kwargs, receive, self.out, realtime, snapshot_every, os.getpid()),
-            kwargs={"link_seed": owner.link_seed, "link_dt": owner.dt},
+            kwargs={
+                "link_seed": owner.link_seed,
+                "link_dt": owner.dt,
+                "record_out": self.record_out,
+            },  # fmt: skip
             name="space-teleop-loop" if compiled else "space-teleop-loop-interpreted",
             daemon=True,
         )
@@ -95,6 +100,10 @@ class _Child:
         receive.close()
         self.reader = threading.Thread(target=self._read, name="loop-reader", daemon=True)
         self.reader.start()
+        self.record_reader = threading.Thread(
+            target=self._read_records, name="loop-record-reader", daemon=True
+        )
+        self.record_reader.start()
 
     @property
     def alive(self) -> bool:
@@ -122,16 +131,30 @@ class _Child:
             elif kind == "stats":
                 if self.owner._active is self:
                     self.owner._stats = value
-            elif kind == "record":  # a session recording's chunk (app/loop/record.py)
-                sink = self.owner._record_sink
-                if sink is not None:
-                    sink(value)
             elif kind == "final":
                 self.final = value
                 self.final_event.set()
                 return
             elif kind == "stopped":
                 return
+
+    def _read_records(self) -> None:
+        """A recording's chunks, on their own queue: never behind a backlog of snapshots."""
+        while True:
+            try:
+                chunk = self.record_out.get(timeout=0.5)
+            except queue.Empty:
+                if not self.process.is_alive():
+                    return
+                continue
+            except (EOFError, OSError, ValueError):
+                return
+            sink = self.owner._record_sink
+            if sink is not None:
+                try:
+                    sink(chunk)
+                except Exception:  # a broken sink must not stop the reading
+                    log.exception("session recording chunk rejected")
 
     def send_command(self, command: Command) -> None:
         try:
@@ -153,10 +176,12 @@ class _Child:
 
     def close(self) -> None:
         self.reader.join(1.0)
+        self.record_reader.join(1.0)
         with contextlib.suppress(OSError):
             self.send.close()
-        self.out.close()
-        self.out.cancel_join_thread()
+        for q in (self.out, self.record_out):
+            q.close()
+            q.cancel_join_thread()
 
 
 def describe_exit(code: int | None) -> str:
