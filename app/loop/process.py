@@ -149,6 +149,8 @@ class _Child:
                 continue
             except (EOFError, OSError, ValueError):
                 return
+            if chunk is None:  # close(): the child is gone, its chunks were read before
+                return
             sink = self.owner._record_sink
             if sink is not None:
                 try:
@@ -176,6 +178,9 @@ class _Child:
 
     def close(self) -> None:
         self.reader.join(1.0)
+        if not self.process.is_alive():  # its last chunks are in the queue before this
+            with contextlib.suppress(OSError, ValueError):
+                self.record_out.put(None)
         self.record_reader.join(1.0)
         with contextlib.suppress(OSError):
             self.send.close()
