@@ -9,13 +9,24 @@ The browsers run at the lowest CPU priority (``nice 19``; with ``--pin-browsers`
 on the last CPU only) in small 480×360 viewports: they stand for viewers on other
 machines, and software WebGL on the server's own cores would otherwise measure the
 renderer, not the loop.
+
+``--delay S`` runs the sandbox behind a simulated link of round trip S (split
+evenly); ``--compare-delay S`` runs twice in one call, without a link and with S, and
+prints the two side by side; ``--record`` records a session (app/sandbox/record_panel.py)
+during each steady phase. A circle preset runs during the steady phase (with a link: the
+phantom predicts it, the commands travel the uplink).
 """
 
 from __future__ import annotations
 
 import argparse
+import shutil
+import tempfile
 import time
+from pathlib import Path
+from typing import Any, NamedTuple
 
+from ..link.model import LinkSettings
 from ..options import add_algorithm_option, add_rate_option, add_robot_options, load_robot
 from ..sandbox.net import free_port
 from ..sandbox.server import Sandbox
@@ -44,22 +55,67 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--pin-browsers", action="store_true", help="run the browsers on the last CPU only"
     )
     parser.add_argument("--no-browser-nice", action="store_true", help="browsers at nice 0")
+    delay = parser.add_mutually_exclusive_group()
+    delay.add_argument(
+        "--delay", type=float, default=None, metavar="S", help="a simulated link, round trip [s]"
+    )
+    delay.add_argument(
+        "--compare-delay",
+        type=float,
+        default=None,
+        metavar="S",
+        help="two runs: no link, then a round trip of S [s]; printed side by side",
+    )
+    parser.add_argument(
+        "--record", action="store_true", help="record a session during each steady phase"
+    )
+
+
+class Run(NamedTuple):
+    """One measured run: the steady phase's statistics and its step count over time."""
+
+    label: str
+    steady: Any  # LoopStats
+    rate_hz: float  # steps over the run / its duration
+    recorded_s: float | None  # [s] of session recorded (None: not recording)
 
 
 def run(args: argparse.Namespace) -> int:
-    from playwright.sync_api import sync_playwright
-
     executable = args.chromium
     if not args.no_browser_nice:
         executable = low_priority_browser(args.chromium, args.pin_browsers)
+    if args.compare_delay is not None:
+        plans = [("no link", None), (f"{args.compare_delay:g} s round trip", args.compare_delay)]
+    elif args.delay is not None:
+        plans = [(f"{args.delay:g} s round trip", args.delay)]
+    else:
+        plans = [("no link", None)]
+    runs = []
+    for label, delay in plans:
+        if len(plans) > 1:
+            print(f"--- {label}", flush=True)
+        runs.append(measure(args, executable, label, delay))
+    if len(runs) > 1:
+        print(side_by_side(runs, args.rate))
+    return 0
+
+
+def measure(args: argparse.Namespace, executable: str, label: str, delay: float | None) -> Run:
+    from playwright.sync_api import sync_playwright
+
+    link = None if delay is None else LinkSettings.from_options(delay=delay)
+    runs_dir = Path(tempfile.mkdtemp(prefix="bench-loop-runs-")) if args.record else None
     sandbox = Sandbox(
         load_robot(args),
         port=free_port(),
         rate=args.rate,
         publish_rate=args.publish_rate,
         algorithm=args.algorithm,
+        link=link,
+        runs_dir=runs_dir,
     )
     sandbox.start()
+    recorded = None
     try:
         with sync_playwright() as pw:
             browser = pw.chromium.launch(executable_path=executable, args=CHROMIUM_ARGS)
@@ -73,7 +129,7 @@ def run(args: argparse.Namespace) -> int:
                 pages.append(page)
             for page in pages:
                 page.get_by_text("Algorithm").first.wait_for(timeout=120_000)
-            assert sandbox.server is not None
+            assert sandbox.server is not None and sandbox.gui is not None
             while len(sandbox.server.get_clients()) < args.clients:
                 if time.monotonic() - start > 60:
                     raise SystemExit("browsers did not connect within 60 s")
@@ -82,6 +138,9 @@ def run(args: argparse.Namespace) -> int:
             connect = sandbox.loop.stats()
             print(f"{args.clients} clients connected in {time.monotonic() - start:.1f} s")
             print(report("connection phase", connect))
+            sandbox.loop.start_preset("circle", sandbox.loop.snapshot.result.p_world_ee)
+            if args.record:
+                sandbox.gui.recording.start()
             sandbox.loop.reset_stats()
             time.sleep(0.5)  # the reset reaches the loop; a fresh statistics message
             first = sandbox.loop.stats()
@@ -101,7 +160,41 @@ def run(args: argparse.Namespace) -> int:
                 f"{rate:.1f} Hz ({100.0 * rate / args.rate:.2f} % of target) · clients "
                 f"{len(sandbox.server.get_clients())} · sim lag {steady.lag_s * 1e3:.1f} ms"
             )
+            if args.record:
+                session = sandbox.gui.recording.session
+                recorded = None if session is None else session.duration_s
+                writer = sandbox.gui.recording.stop()
+                if writer is not None:
+                    writer.join(120.0)
+                size = sum(f.stat().st_size for d in sandbox.gui.recording.saved
+                           for f in d.iterdir())  # fmt: skip
+                print(f"recorded {recorded or 0.0:.1f} s of session ({size} bytes)")
             browser.close()
     finally:
         sandbox.stop()
-    return 0
+        if runs_dir is not None:  # the recording was for its cost only
+            shutil.rmtree(runs_dir, ignore_errors=True)
+    return Run(label, steady, rate, recorded)
+
+
+def side_by_side(runs: list[Run], target_hz: float) -> str:
+    """The runs' steady-phase figures as a table, one column per run."""
+    rows = [
+        ("achieved rate [Hz]", lambda r: f"{r.steady.achieved_rate:.1f}"),
+        ("steps / s over the run", lambda r: f"{r.rate_hz:.1f}"),
+        ("% of target", lambda r: f"{100.0 * r.rate_hz / target_hz:.2f}"),
+        ("step median [µs]", lambda r: f"{r.steady.step_median_us:.0f}"),
+        ("step p99 [µs]", lambda r: f"{r.steady.step_p99_us:.0f}"),
+        ("max stall [ms]", lambda r: f"{r.steady.max_stall_ms:.2f}"),
+        ("overruns", lambda r: f"{r.steady.overruns}"),
+        ("late ticks", lambda r: f"{r.steady.late_ticks}"),
+        ("recorded [s]", lambda r: "-" if r.recorded_s is None else f"{r.recorded_s:.1f}"),
+    ]
+    width = max(len(name) for name, _ in rows)
+    cols = [max(len(r.label), 10) for r in runs]
+    head = "  ".join(r.label.rjust(c) for r, c in zip(runs, cols, strict=True))
+    lines = [" " * width + "  " + head]
+    for name, cell in rows:
+        values = "  ".join(cell(r).rjust(c) for r, c in zip(runs, cols, strict=True))
+        lines.append(f"{name.ljust(width)}  {values}")
+    return "\n".join(lines)
