@@ -2,9 +2,15 @@
 
 from __future__ import annotations
 
+import time
+from pathlib import Path
+
 import numpy as np
 import pytest
 
+from space_teleop.app.headless.command_log import read_log, write_log
+from space_teleop.app.headless.replay import replay
+from space_teleop.app.headless.session_files import RecordedSession
 from space_teleop.app.loop.control import ControlLoop
 from space_teleop.app.loop.record import StepChunk
 from space_teleop.planner.model import RobotModel
@@ -108,3 +114,34 @@ def test_start_state_has_the_preset_in_progress(recorded, space_robot: RobotMode
     assert np.array_equal(start.snapshot.q, qs[39])
     assert start.rate == 1000.0 and len(start.constraint_names) == chunks[0].rows["act"].shape[1]
     assert np.array_equal(start.q0, space_robot.q_home())
+
+
+def test_a_threaded_loop_records_from_other_threads_and_replays_exactly(
+    space_robot: RobotModel, tmp_path: Path
+) -> None:
+    """The loop thread running (``serve --no-isolate``'s case): start, commands and stop
+    come from this thread and take effect at the loop's tick boundaries; the command
+    log replays to the same rows."""
+    loop = ControlLoop(space_robot, rate=500.0)
+    loop.start()
+    try:
+        time.sleep(0.1)
+        session = RecordedSession(5)
+        loop.start_recording(5, session.add)
+        time.sleep(0.1)
+        loop.update_targets(p_world_ee=loop.snapshot.targets.p_world_ee + (0.0, 0.03, 0.0))
+        time.sleep(0.2)
+        loop.update_settings(ee_gain=2.2)
+        time.sleep(0.2)
+        loop.stop_recording()
+        assert session.done.wait(2.0) and session.end == "stopped"
+    finally:
+        loop.stop()
+    assert [c.command.name for c in session.commands] == ["target_fields", "settings"]
+    assert session.row_count > 100
+    path = tmp_path / "commands.json"
+    write_log(path, session.start, session.commands, session.ticks, session.row_count,
+              tuple(space_robot.joint_names), {})  # fmt: skip
+    again = replay(space_robot, read_log(path))
+    a, b = session.rows(), again.rows()
+    assert all(np.array_equal(a[k], b[k]) for k in a)

@@ -14,9 +14,10 @@ it, in its own thread and at its own rate,
 
 Rows go into preallocated arrays of :data:`CHUNK_STEPS` rows (a few slice copies per
 step, no allocation); a full chunk is handed to ``emit`` at the end of its tick (in the
-loop process: put on the output queue, pickled by the queue's feeder thread) and a new
-one is allocated. The first chunk carries the :class:`RecordStart` (state, motion in
-progress, loop parameters: what a replay starts from), the last one the end reason.
+loop process: put on a queue of its own, pickled by the queue's feeder thread, so it
+never waits behind the snapshots) and a new one is allocated. The first chunk carries
+the :class:`RecordStart` (state, motion in progress, loop parameters: what a replay
+starts from), the last one the end reason.
 Chunk boundaries are tick boundaries, so any prefix of chunks replays exactly.
 """
 
