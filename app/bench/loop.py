@@ -162,10 +162,10 @@ def measure(args: argparse.Namespace, executable: str, label: str, delay: float 
             )
             if args.record:
                 session = sandbox.gui.recording.session
-                recorded = None if session is None else session.duration_s
                 writer = sandbox.gui.recording.stop()
                 if writer is not None:
                     writer.join(120.0)
+                recorded = None if session is None else session.duration_s  # all chunks in
                 size = sum(f.stat().st_size for d in sandbox.gui.recording.saved
                            for f in d.iterdir())  # fmt: skip
                 print(f"recorded {recorded or 0.0:.1f} s of session ({size} bytes)")
