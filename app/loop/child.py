@@ -25,6 +25,8 @@ log = logging.getLogger(__name__)
 STOP = Command("stop")
 HANDOVER = Command("handover")  # stop and send the final snapshot (a faster loop takes over)
 RESET_STATS = Command("reset_stats")
+RECORD_STOP = Command("record_stop")  # end the session recording (its last chunk comes back)
+# Command("record_start", (recording_id,)): record from the next tick (app/loop/record.py)
 
 
 def load_spec(robot: RobotModel) -> LoadSpec:
@@ -51,6 +53,7 @@ def child_main(
     parent_pid: int,
     link_seed: int | None = None,
     link_dt: float | None = None,
+    record_out: Any = None,
 ) -> None:
     """The loop process: build the loop, report ready, wait for ``go``, run, report.
 
@@ -58,7 +61,8 @@ def child_main(
     (:class:`~..link.live.RobotLink`): commands come as ``link`` packets and are taken
     at their arrival tick, telemetry replaces the snapshots; ``link_dt`` [s] is the link
     clock's tick (the server's loop period: an interpreted loop at a lower rate advances
-    it by several ticks per step).
+    it by several ticks per step). ``record_out``: a queue of its own for a session
+    recording's chunks (not behind the snapshots; None: they go on ``out``).
     """
     # Ctrl-C reaches the whole process group, a service manager may signal every
     # process: the server decides and stops us (we also go when it is gone).
@@ -81,6 +85,12 @@ def child_main(
     out.put(("ready", loop.snapshot))
     state = {"ticks": 0, "last_stats": time.perf_counter(), "why": ""}
 
+    def emit_chunk(chunk: Any) -> None:
+        if record_out is not None:
+            record_out.put(chunk)
+        else:
+            out.put(("record", chunk))
+
     def parent_gone(why: str) -> None:
         state["why"] = why
         out.cancel_join_thread()  # nobody reads any more: never block the exit on it
@@ -94,6 +104,10 @@ def child_main(
             loop.request_stop()
         elif command == RESET_STATS:
             loop.reset_stats()
+        elif command.name == "record_start":
+            loop.start_recording(command.args[0], emit_chunk)
+        elif command == RECORD_STOP:
+            loop.stop_recording()
         elif link is not None and command.name == "link":
             link.receive(*command.args)
         else:
@@ -165,11 +179,13 @@ def child_main(
         log.warning("control loop process: %s; exiting", why)
         logging.shutdown()
         os._exit(0)  # nobody to report to; the slow interpreter teardown is skipped too
+    loop.stop_recording(why or "the loop process stopped")  # its last chunk, if recording
     out.put(("stats", loop.stats()))
     if link is not None:
         out.put(("telemetry", link.telemetry()))  # what it took, for the next child
     out.put(("final" if why == "handover" else "stopped", loop.snapshot))
-    out.close()
-    out.join_thread()  # delivered; skip the interpreter's slow teardown (numba, pinocchio)
+    for queue in (out, record_out) if record_out is not None else (out,):
+        queue.close()
+        queue.join_thread()  # delivered; skip the interpreter's slow teardown (numba, pinocchio)
     logging.shutdown()
     os._exit(0)

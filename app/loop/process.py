@@ -40,7 +40,7 @@ from space_teleop.planner.model import RobotModel
 from space_teleop.planner.types import PlannerSettings
 
 from ..errors import LoopError
-from .child import HANDOVER, RESET_STATS, STOP, child_main, load_spec
+from .child import HANDOVER, RECORD_STOP, RESET_STATS, STOP, child_main, load_spec
 from .commands import LoopCommands
 from .messages import Command, Motion, Notice, Snapshot
 from .robot import PlannerFactory
@@ -70,6 +70,7 @@ class _Child:
         self.started_at = time.monotonic()
         receive, self.send = _CONTEXT.Pipe(duplex=False)
         self.out = _CONTEXT.Queue()
+        self.record_out = _CONTEXT.Queue()  # a session recording's chunks (app/loop/record.py)
         robot = owner.robot
         spec = load_spec(robot)
         kwargs = dict(owner._kwargs, rate=rate)
@@ -77,7 +78,11 @@ class _Child:
         self.process = _CONTEXT.Process(
             target=child_main,
             args=(spec, kwargs, receive, self.out, realtime, snapshot_every, os.getpid()),
-            kwargs={"link_seed": owner.link_seed, "link_dt": owner.dt},
+            kwargs={
+                "link_seed": owner.link_seed,
+                "link_dt": owner.dt,
+                "record_out": self.record_out,
+            },  # fmt: skip
             name="space-teleop-loop" if compiled else "space-teleop-loop-interpreted",
             daemon=True,
         )
@@ -95,6 +100,10 @@ class _Child:
         receive.close()
         self.reader = threading.Thread(target=self._read, name="loop-reader", daemon=True)
         self.reader.start()
+        self.record_reader = threading.Thread(
+            target=self._read_records, name="loop-record-reader", daemon=True
+        )
+        self.record_reader.start()
 
     @property
     def alive(self) -> bool:
@@ -129,6 +138,26 @@ class _Child:
             elif kind == "stopped":
                 return
 
+    def _read_records(self) -> None:
+        """A recording's chunks, on their own queue: never behind a backlog of snapshots."""
+        while True:
+            try:
+                chunk = self.record_out.get(timeout=0.5)
+            except queue.Empty:
+                if not self.process.is_alive():
+                    return
+                continue
+            except (EOFError, OSError, ValueError):
+                return
+            if chunk is None:  # close(): the child is gone, its chunks were read before
+                return
+            sink = self.owner._record_sink
+            if sink is not None:
+                try:
+                    sink(chunk)
+                except Exception:  # a broken sink must not stop the reading
+                    log.exception("session recording chunk rejected")
+
     def send_command(self, command: Command) -> None:
         try:
             self.send.send(command)
@@ -149,10 +178,15 @@ class _Child:
 
     def close(self) -> None:
         self.reader.join(1.0)
+        if not self.process.is_alive():  # its last chunks are in the queue before this
+            with contextlib.suppress(OSError, ValueError):
+                self.record_out.put(None)
+        self.record_reader.join(1.0)
         with contextlib.suppress(OSError):
             self.send.close()
-        self.out.close()
-        self.out.cancel_join_thread()
+        for q in (self.out, self.record_out):
+            q.close()
+            q.cancel_join_thread()
 
 
 def describe_exit(code: int | None) -> str:
@@ -211,6 +245,7 @@ class LoopProcess(LoopCommands):
         self._send_lock = threading.RLock()
         self._closing = threading.Event()
         self._supervisor: threading.Thread | None = None
+        self._record_sink: Any = None  # receives a recording's chunks (reader threads)
 
     # --- reading ----------------------------------------------------------------------
     @property
@@ -267,6 +302,17 @@ class LoopProcess(LoopCommands):
 
     def reset_stats(self) -> None:
         self.submit(RESET_STATS)
+
+    def start_recording(self, recording_id: int, emit: Any) -> None:
+        """Record in the loop process from its next tick; its chunks go to ``emit``
+        (:class:`~.record.StepChunk`, called in a reader thread). Out of band: never
+        delayed by a simulated link."""
+        self._record_sink = emit
+        LoopProcess.submit(self, Command("record_start", (int(recording_id),)))
+
+    def stop_recording(self, why: str = "stopped") -> None:
+        """End the recording; its last chunk follows through ``emit``."""
+        LoopProcess.submit(self, RECORD_STOP)
 
     # --- process ----------------------------------------------------------------------
     def start(self, realtime: bool = False, timeout: float = 60.0) -> None:
