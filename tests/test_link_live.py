@@ -5,7 +5,7 @@ The sandbox has a 2 s round trip (1 s up, 1 s down) and the real planner, at 250
 (as the browser tests: these check function; the loop's timing is bench loop's).
 Two clocks are checked: the robot's (ticks: exact, the rule of app/link/predictor.py)
 and the wall clock (stated tolerances: ± 2 publish periods of 30 Hz for the telemetry,
-0.2 s for the phantom's first frame on this shared machine).
+0.1 s for the phantom's first frame: the issue's bars; the best of up to 5 reaches).
 """
 
 from __future__ import annotations
@@ -67,7 +67,7 @@ def settle(sb: Sandbox) -> None:
     wait_for(lambda: np.abs(loop.snapshot.dtheta).max() < 1e-4, 30.0, "the telemetry robot at rest")
 
 
-ATTEMPTS = 3  # wall-clock timing on a shared 2-core machine: the best of three runs
+ATTEMPTS = 5  # wall-clock timing on a shared 2-core machine: the best of five runs
 
 
 def _reach_down(sandbox: Sandbox, dz: float):
@@ -99,8 +99,9 @@ def _reach_down(sandbox: Sandbox, dz: float):
 
 
 def test_phantom_moves_at_once_the_telemetry_robot_one_round_trip_later(sandbox: Sandbox) -> None:
-    """The phantom moves within 0.2 s of the entry, the telemetry robot one round trip
-    later (± 2 publish periods + 20 ms): wall-clock figures, so the best of up to
+    """The phantom moves within 0.1 s of the entry, the telemetry robot one round trip
+    later (± 2 publish periods), the issue's bars (measured 30–85 ms and 2.008–2.014 s on
+    a quiet machine): wall-clock figures, so the best of up to
     :data:`ATTEMPTS` reaches counts (a starved publisher thread is late, not wrong);
     the robot-clock checks below are exact and hold for the last attempt."""
     loop, tab = loop_of(sandbox), sandbox.gui.link
@@ -109,7 +110,7 @@ def test_phantom_moves_at_once_the_telemetry_robot_one_round_trip_later(sandbox:
     for attempt in range(ATTEMPTS):
         moved, sent, target = _reach_down(sandbox, -0.08 if attempt % 2 == 0 else 0.08)
         tries.append(moved)
-        if moved["phantom"] < 0.2 and abs(moved["telemetry"] - round_trip) <= 2 * PUBLISH + 0.02:
+        if moved["phantom"] < 0.1 and abs(moved["telemetry"] - round_trip) <= 2 * PUBLISH:
             break
     else:
         raise AssertionError(f"no attempt within the bounds: {tries}")
