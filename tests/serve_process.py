@@ -38,8 +38,24 @@ def serve_process(args: list[str], start_timeout: float, stop_timeout: float) ->
         assert any(f"sandbox on http://127.0.0.1:{port}" in x for x in lines), "".join(lines)
         yield f"http://127.0.0.1:{port}"
         os.killpg(process.pid, signal.SIGINT)
-        assert process.wait(timeout=stop_timeout) == 0
+        try:
+            code = process.wait(timeout=stop_timeout)
+        except subprocess.TimeoutExpired:
+            hung = f"serve did not stop in {stop_timeout} s\n{stacks(process)}"
+            raise AssertionError(hung) from None
+        assert code == 0
     finally:
         with contextlib.suppress(ProcessLookupError):
             os.killpg(process.pid, signal.SIGKILL)
         process.wait(10)
+
+
+def stacks(process: subprocess.Popen) -> str:
+    """A hung ``serve``'s threads (SIGUSR1: faulthandler) and its last output; it is killed."""
+    with contextlib.suppress(ProcessLookupError):
+        os.kill(process.pid, signal.SIGUSR1)
+        time.sleep(1.0)
+        os.killpg(process.pid, signal.SIGKILL)
+    process.wait(10)
+    out = process.stdout.read() if process.stdout is not None else ""
+    return out[-12_000:]

@@ -130,11 +130,16 @@ def is_compiled_loop(pid: int) -> bool:
 def wait_gone(served: Served, timeout: float) -> float:
     """Seconds until no process of the session is left (fails after ``timeout``)."""
     t0 = time.monotonic()
-    wait_until(
-        lambda: not served.processes(),
-        timeout,
-        what=f"every process to exit: {served.processes()}\n{served.log}",
-    )
+    try:
+        wait_until(lambda: not served.processes(), timeout)
+    except AssertionError:
+        left = served.processes()
+        with contextlib.suppress(ProcessLookupError):  # serve's faulthandler: its threads
+            os.kill(served.proc.pid, signal.SIGUSR1)
+            time.sleep(1.0)
+        raise AssertionError(
+            f"not every process exited within {timeout} s: {left}\n{served.log[-12_000:]}"
+        ) from None
     return time.monotonic() - t0
 
 

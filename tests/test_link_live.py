@@ -399,3 +399,100 @@ def test_fast_start_keeps_the_link_clock_through_the_handover(space_robot: Robot
         assert abs(loop._raw.tick * loop.dt - loop.now_s()) < 0.1
     finally:
         loop.stop()
+
+
+class _FrameTimes:
+    """When the browser received each scene pose message (Playwright's websocket events:
+    time.monotonic() when the handler runs, so never earlier than the frame came)."""
+
+    def __init__(self) -> None:
+        import msgspec
+        import zstandard
+
+        self._decode, self._zstd = msgspec.msgpack.decode, zstandard.ZstdDecompressor()
+        self.poses: list[tuple[float, str, tuple[float, ...]]] = []  # (t, node, wxyz)
+
+    def attach(self, page) -> None:
+        page.on("websocket", lambda ws: ws.on("framereceived", self._frame))
+
+    def _frame(self, payload) -> None:
+        t = time.monotonic()
+        if not isinstance(payload, bytes | bytearray) or len(payload) < 16:
+            return
+        size = int.from_bytes(payload[8:16], "little")
+        inner = self._decode(self._zstd.decompress(bytes(payload[16 : 16 + size])))
+        for m in inner.get("messages", []):
+            if m.get("type") == "SetOrientationMessage":
+                self.poses.append((t, m["name"], tuple(m["wxyz"])))
+
+    def first_change(self, prefix: str, after: float) -> float | None:
+        """[s, monotonic] the first frame after ``after`` that turns a node under
+        ``prefix`` away from the orientation it had before."""
+        before: dict[str, tuple[float, ...]] = {}
+        for t, name, wxyz in list(self.poses):
+            if not name.startswith(prefix):
+                continue
+            if t <= after:
+                before[name] = wxyz
+            elif name not in before or _turned(wxyz, before[name]):  # (sent on change)
+                return t
+        return None
+
+
+def _turned(a: tuple[float, ...], b: tuple[float, ...]) -> bool:
+    return max(abs(x - y) for x, y in zip(a, b, strict=True)) > 1e-6
+
+
+def test_browser_numeric_entry_phantom_within_100_ms_telemetry_one_round_trip_later(
+    sandbox: Sandbox,
+) -> None:
+    """The issue's Chromium bar, timed at the browser's websocket: a target typed into
+    the Control tab's field (2 s round trip) makes the phantom's joints turn in a frame
+    the browser receives within 100 ms, and the telemetry robot's one round trip later
+    (± 2 publish periods); best of up to 3 entries on a shared machine."""
+    import playwright.sync_api as playwright_sync
+
+    from space_teleop.app.bench.browser import CHROMIUM, CHROMIUM_ARGS
+
+    loop = loop_of(sandbox)
+    frames = _FrameTimes()
+    tries = []
+    with playwright_sync.sync_playwright() as pw:
+        browser = pw.chromium.launch(executable_path=CHROMIUM, args=CHROMIUM_ARGS)
+        try:
+            page = browser.new_page(viewport={"width": 1280, "height": 720})
+            frames.attach(page)
+            page.goto(sandbox.url)
+            page.get_by_text("Role: driver").wait_for(timeout=30_000)
+            label = page.locator("label", has_text="Position [m]").first
+            row = label.locator("xpath=ancestor::div[contains(@class,'mantine-Flex-root')][1]")
+            field = row.locator("input").first
+            for attempt in range(3):
+                settle(sandbox)
+                target = loop.snapshot.targets.p_world_ee + (0.0, 0.0, 0.08 * (-1) ** attempt)
+                field.fill(", ".join(f"{v:.4f}" for v in target))
+                page.wait_for_timeout(300)  # the frames of the state before the entry
+                t0 = time.monotonic()
+                field.press("Enter")
+                deadline = t0 + 2 * (UP + DOWN) + 2.0
+                phantom = telemetry = None
+                while telemetry is None and time.monotonic() < deadline:
+                    page.wait_for_timeout(5)  # Playwright delivers the frame events here
+                    phantom = frames.first_change("/phantom_base/", t0)
+                    telemetry = frames.first_change("/base/", t0)
+                moved = {
+                    "phantom": None if phantom is None else phantom - t0,
+                    "telemetry": None if telemetry is None else telemetry - t0,
+                }
+                tries.append(moved)
+                if (
+                    None not in moved.values()
+                    and moved["phantom"] < 0.1
+                    and abs(moved["telemetry"] - (UP + DOWN)) <= 2 * PUBLISH
+                ):
+                    break
+            else:
+                raise AssertionError(f"no entry within the bounds: {tries}")
+            assert np.allclose(loop.snapshot.targets.p_world_ee, target, atol=1e-4)
+        finally:
+            browser.close()

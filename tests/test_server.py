@@ -179,7 +179,15 @@ def test_cli_serves_and_stops_cleanly_on_ctrl_c() -> None:
         with urllib.request.urlopen(f"http://127.0.0.1:{port}/", timeout=5.0) as response:
             assert response.status == 200
         proc.send_signal(signal.SIGINT)
-        out, _ = proc.communicate(timeout=15.0)
+        try:
+            out, _ = proc.communicate(timeout=15.0)
+        except subprocess.TimeoutExpired:
+            proc.send_signal(signal.SIGUSR1)  # serve's faulthandler: every thread's stack
+            time.sleep(1.0)
+            proc.kill()
+            out, err = proc.communicate(timeout=10.0)
+            hung = f"serve did not stop in 15 s; its threads:\n{err[-12_000:]}"
+            raise AssertionError(hung) from None
     finally:
         if proc.poll() is None:
             proc.kill()

@@ -9,6 +9,7 @@ own process unless ``isolate=False``) to a viser server whose scene and panel
 from __future__ import annotations
 
 import argparse
+import faulthandler
 import logging
 import signal
 import sys
@@ -266,6 +267,8 @@ def run(args: argparse.Namespace) -> int:
     until the control loop died more often than allowed (exit 3)."""
     logging.basicConfig(level=logging.INFO, format="%(levelname)s %(name)s: %(message)s")
     logging.getLogger("websockets").setLevel(logging.WARNING)  # no line per open/close
+    # `kill -USR1 PID` writes every thread's stack to stderr (a hang, diagnosed live)
+    faulthandler.register(signal.SIGUSR1, all_threads=True)
     if args.host in ("0.0.0.0", "::", ""):
         print(
             f"space-teleop: warning: binding {args.host or 'all interfaces'}: anyone on "
