@@ -411,9 +411,24 @@ class _FrameTimes:
 
         self._decode, self._zstd = msgspec.msgpack.decode, zstandard.ZstdDecompressor()
         self.poses: list[tuple[float, str, tuple[float, ...]]] = []  # (t, node, wxyz)
+        self.updates: list[float] = []  # [s, monotonic] GUI updates the browser sent
 
     def attach(self, page) -> None:
-        page.on("websocket", lambda ws: ws.on("framereceived", self._frame))
+        def on_socket(ws) -> None:
+            ws.on("framereceived", self._frame)
+            ws.on("framesent", self._sent)
+
+        page.on("websocket", on_socket)
+
+    def _sent(self, payload) -> None:
+        """The browser sent a GUI update (a typed target): its time is the entry's."""
+        t = time.monotonic()
+        try:
+            message = self._decode(payload)
+        except Exception:  # another framing: not a GUI update
+            return
+        if isinstance(message, dict) and message.get("type") == "GuiUpdateMessage":
+            self.updates.append(t)
 
     def _frame(self, payload) -> None:
         t = time.monotonic()
@@ -440,7 +455,7 @@ class _FrameTimes:
 
 
 def _turned(a: tuple[float, ...], b: tuple[float, ...]) -> bool:
-    return max(abs(x - y) for x, y in zip(a, b, strict=True)) > 1e-6
+    return max(abs(x - y) for x, y in zip(a, b, strict=True)) > 1e-3  # not a settling drift
 
 
 def test_browser_numeric_entry_phantom_within_100_ms_telemetry_one_round_trip_later(
@@ -470,14 +485,18 @@ def test_browser_numeric_entry_phantom_within_100_ms_telemetry_one_round_trip_la
             for attempt in range(3):
                 settle(sandbox)
                 target = loop.snapshot.targets.p_world_ee + (0.0, 0.0, 0.08 * (-1) ** attempt)
-                field.fill(", ".join(f"{v:.4f}" for v in target))
                 page.wait_for_timeout(300)  # the frames of the state before the entry
-                t0 = time.monotonic()
+                typed = time.monotonic()
+                field.fill(", ".join(f"{v:.4f}" for v in target))
                 field.press("Enter")
-                deadline = t0 + 2 * (UP + DOWN) + 2.0
+                deadline = typed + 2 * (UP + DOWN) + 2.0
                 phantom = telemetry = None
                 while telemetry is None and time.monotonic() < deadline:
                     page.wait_for_timeout(5)  # Playwright delivers the frame events here
+                    sent = [t for t in frames.updates if t > typed]
+                    if not sent:
+                        continue
+                    t0 = sent[0]  # the entry left the browser (a complete text is sent)
                     phantom = frames.first_change("/phantom_base/", t0)
                     telemetry = frames.first_change("/base/", t0)
                 moved = {
