@@ -13,6 +13,13 @@ from collections.abc import Iterator
 from space_teleop.app.sandbox.net import free_port
 
 
+def ctrl_c_default() -> None:
+    """``preexec_fn`` of a ``serve`` the test stops with Ctrl-C (SIGINT): a shell that
+    starts the test run in the background has SIGINT ignored, children inherit that, and
+    Python then never raises KeyboardInterrupt (serve, rightly, keeps the ignore)."""
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 @contextlib.contextmanager
 def serve_process(args: list[str], start_timeout: float, stop_timeout: float) -> Iterator[str]:
     """``serve ARGS`` on 127.0.0.1 and a free port; yields its URL once announced, then
@@ -23,7 +30,7 @@ def serve_process(args: list[str], start_timeout: float, stop_timeout: float) ->
     argv = [sys.executable, "-m", "space_teleop.app.cli", "serve", *args, "--port", str(port)]
     process = subprocess.Popen(
         argv, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, env=env,
-        start_new_session=True,
+        start_new_session=True, preexec_fn=ctrl_c_default,
     )  # fmt: skip
     try:
         deadline, lines = time.monotonic() + start_timeout, []

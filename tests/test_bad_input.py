@@ -17,6 +17,7 @@ import sys
 import numpy as np
 import pytest
 from fake_planner import FakePlanner, fake_factory, in_process_sandbox
+from serve_process import ctrl_c_default
 from viser import _messages
 from ws_client import WsClient, wait_until
 
@@ -530,6 +531,7 @@ def _cli(*args: str, timeout: float = 120.0) -> subprocess.Popen:
         stderr=subprocess.PIPE,
         text=True,
         env=env,
+        preexec_fn=ctrl_c_default,
     )
 
 

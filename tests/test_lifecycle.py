@@ -24,6 +24,7 @@ import numpy as np
 import pytest
 from conftest import COLD_CACHE, kernel_folder, kernels_cached
 from fake_planner import in_process_sandbox
+from serve_process import ctrl_c_default
 from viser import _messages
 from ws_client import WsClient, wait_until
 
@@ -58,6 +59,7 @@ class Served:
             stdout=self.log_path.open("w"),
             stderr=subprocess.STDOUT,
             start_new_session=True,  # session id = its pid: finds re-parented orphans too
+            preexec_fn=ctrl_c_default,
             env=env,
         )
         self.sid = self.proc.pid

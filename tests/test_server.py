@@ -12,6 +12,7 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 from fake_planner import fake_factory
+from serve_process import ctrl_c_default
 
 from space_teleop.app.cli import build_parser
 from space_teleop.app.errors import AppError, PortInUse
@@ -168,6 +169,7 @@ def test_cli_serves_and_stops_cleanly_on_ctrl_c() -> None:
         stderr=subprocess.PIPE,
         text=True,
         env={**os.environ, "PYTHONUNBUFFERED": "1"},
+        preexec_fn=ctrl_c_default,
     )
     try:
         assert proc.stdout is not None

@@ -251,6 +251,9 @@ def test_switching_off_discards_the_pending_target_and_drags_send_again(
     start = loop.snapshot.targets.p_world_ee.copy()
     client.drag("/targets/ee", [start + (0.0, 0.0, 0.05)])
     wait_until(lambda: target.pending is not None, 5.0, "the pending target")
+    # the drag's end is handled too (its callback, run in viser's thread pool, could come
+    # after the box's and send the dragged pose in continuous mode: not what is tested)
+    wait_until(lambda: "ee" not in gui.scene.dragging, 5.0, "the drag ended")
     _set(client, tab.supervisory.checkbox, False)
     wait_until(lambda: _notified(sandbox, client.client_id, "was discarded, not sent"), 5.0, "told")
     assert not target.supervisory and target.pending is None
