@@ -34,6 +34,7 @@ import queue
 import signal
 import threading
 import time
+from collections.abc import Iterator
 from typing import Any
 
 from space_teleop.planner.model import RobotModel
@@ -109,16 +110,21 @@ class _Child:
     def alive(self) -> bool:
         return self.process.is_alive()
 
-    def _read(self) -> None:
+    def _received(self, source: Any) -> Iterator[Any]:
+        """What the child puts on ``source``, until it is gone or the queue is closed."""
         while True:
             try:
-                kind, value = self.out.get(timeout=0.5)
+                item = source.get(timeout=0.5)
             except queue.Empty:
                 if not self.process.is_alive():
                     return
                 continue
             except (EOFError, OSError, ValueError):
                 return
+            yield item
+
+    def _read(self) -> None:
+        for kind, value in self._received(self.out):
             if kind == "ready":
                 self.first_snapshot = value
                 self.ready.set()
@@ -140,15 +146,7 @@ class _Child:
 
     def _read_records(self) -> None:
         """A recording's chunks, on their own queue: never behind a backlog of snapshots."""
-        while True:
-            try:
-                chunk = self.record_out.get(timeout=0.5)
-            except queue.Empty:
-                if not self.process.is_alive():
-                    return
-                continue
-            except (EOFError, OSError, ValueError):
-                return
+        for chunk in self._received(self.record_out):
             if chunk is None:  # close(): the child is gone, its chunks were read before
                 return
             sink = self.owner._record_sink
