@@ -454,11 +454,30 @@ class _FrameTimes:
         return None
 
 
-BROWSER_LATE_S = 0.25  # [s] the telemetry robot's frame in the browser, after the round trip
+# A link "turns" when a quaternion component changes by more than this: ≈ 2e-4 rad
+# (0.01°, far below what a screen shows); the telemetry robot's settling toward the last
+# target moves it by ≤ 1e-5 in the 2 s before an entry arrives (measured), which a
+# finer threshold would mistake for the start.
+TURN = 1e-4
+BROWSER_ATTEMPTS = 8
 
 
 def _turned(a: tuple[float, ...], b: tuple[float, ...]) -> bool:
-    return max(abs(x - y) for x, y in zip(a, b, strict=True)) > 1e-3  # not a settling drift
+    return max(abs(x - y) for x, y in zip(a, b, strict=True)) > TURN
+
+
+def _wait_until_responsive(page, within_s: float = 0.2, timeout_s: float = 60.0) -> None:
+    """Until the page draws an animation frame within ``within_s``: a fresh page's
+    software renderer keeps the browser busy for seconds (a first entry took 8 s to
+    leave it), which would time the browser's start-up, not the link."""
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        t = time.monotonic()
+        page.evaluate("() => new Promise((done) => requestAnimationFrame(() => done(1)))")
+        if time.monotonic() - t < within_s:
+            return
+        page.wait_for_timeout(100)
+    raise AssertionError(f"the page stayed busy for {timeout_s} s")
 
 
 def test_browser_numeric_entry_phantom_within_100_ms_telemetry_one_round_trip_later(
@@ -466,11 +485,11 @@ def test_browser_numeric_entry_phantom_within_100_ms_telemetry_one_round_trip_la
 ) -> None:
     """Timed at the browser's websocket: a target typed into the Control tab's field
     (2 s round trip) makes the phantom's joints turn in a frame the browser receives
-    within 100 ms (the issue's bar), and the telemetry robot's one round trip later.
-    The issue asks ± 2 publish periods (67 ms) for the latter; the browser gets it
-    2.06–2.09 s after the entry on a quiet machine and 2.11–2.19 s under a full suite's
-    load, so this asserts 2 s − 67 ms … 2 s + 250 ms (the server-side test holds the
-    ± 67 ms: 2.008–2.014 s); best of up to 5 entries on a shared machine."""
+    within 100 ms, and the telemetry robot's one round trip later ± 2 publish periods
+    (the issue's bars), both from the frame that carried the entry out of the browser.
+    Measured (10 entries, quiet machine): phantom 15–67 ms, telemetry robot 2.031–2.185 s,
+    8 of 10 within the ± 67 ms; with one core kept busy, 2.035–2.102 s, 2 of 5. The
+    wall clock on a shared machine: the best of up to :data:`BROWSER_ATTEMPTS` entries."""
     import playwright.sync_api as playwright_sync
 
     from space_teleop.app.bench.browser import CHROMIUM, CHROMIUM_ARGS
@@ -488,21 +507,24 @@ def test_browser_numeric_entry_phantom_within_100_ms_telemetry_one_round_trip_la
             label = page.locator("label", has_text="Position [m]").first
             row = label.locator("xpath=ancestor::div[contains(@class,'mantine-Flex-root')][1]")
             field = row.locator("input").first
-            for attempt in range(5):
+            _wait_until_responsive(page)
+            for attempt in range(BROWSER_ATTEMPTS):
                 settle(sandbox)
                 target = loop.snapshot.targets.p_world_ee + (0.0, 0.0, 0.08 * (-1) ** attempt)
                 page.wait_for_timeout(300)  # the frames of the state before the entry
                 typed = time.monotonic()
                 field.fill(", ".join(f"{v:.4f}" for v in target))
                 field.press("Enter")
-                deadline = typed + 2 * (UP + DOWN) + 2.0
-                phantom = telemetry = None
+                phantom = telemetry = t0 = None
+                deadline = time.monotonic() + 30.0  # for the entry to leave the browser
                 while telemetry is None and time.monotonic() < deadline:
                     page.wait_for_timeout(5)  # Playwright delivers the frame events here
                     sent = [t for t in frames.updates if t > typed]
                     if not sent:
                         continue
-                    t0 = sent[0]  # the entry left the browser (a complete text is sent)
+                    if t0 is None:
+                        t0 = sent[0]  # the entry left the browser (a complete text is sent)
+                        deadline = t0 + 2 * (UP + DOWN) + 2.0
                     phantom = frames.first_change("/phantom_base/", t0)
                     telemetry = frames.first_change("/base/", t0)
                 moved = {
@@ -513,11 +535,12 @@ def test_browser_numeric_entry_phantom_within_100_ms_telemetry_one_round_trip_la
                 if (
                     None not in moved.values()
                     and moved["phantom"] < 0.1
-                    and -2 * PUBLISH <= moved["telemetry"] - (UP + DOWN) <= BROWSER_LATE_S
+                    and abs(moved["telemetry"] - (UP + DOWN)) <= 2 * PUBLISH
                 ):
                     break
             else:
                 raise AssertionError(f"no entry within the bounds: {tries}")
+            print("browser-timed entries [s]:", tries)  # pytest -s shows the figures
             assert np.allclose(loop.snapshot.targets.p_world_ee, target, atol=1e-4)
         finally:
             browser.close()
