@@ -44,14 +44,19 @@ class _Loop:
         self.submitted.append(kwargs["p_world_ee"].copy())
 
 
-def _wired(gizmo: _SlowGizmo, loop: _Loop) -> None:
-    scene = SimpleNamespace(dragging={}, stale_drags=set(), on_ee_edit=None, ee_target=None)
-    scene.revert_gizmo = lambda key: None
+def _wired(gizmo, loop: _Loop, ee_target=None) -> SimpleNamespace:
+    scene = SimpleNamespace(
+        dragging={}, stale_drags=set(), supervised_drags=set(), on_ee_edit=None,
+        ee_target=ee_target, reverted=[],
+    )  # fmt: skip
+    scene.revert_gizmo = scene.reverted.append
+    scene._supervisory = lambda key: Scene._supervisory(scene, key)
     gate = SimpleNamespace(
         roles=SimpleNamespace(may_drive=lambda client_id: True),
         command=lambda event, fn: fn() is None,
     )
     Scene._wire(scene, gizmo, "ee", gate, loop, {})
+    return scene
 
 
 def test_overlapping_drag_callbacks_submit_the_pose_the_gizmo_ended_at():
@@ -73,3 +78,52 @@ def test_overlapping_drag_callbacks_submit_the_pose_the_gizmo_ended_at():
     newer.join(5.0)
     assert len(loop.submitted) == 2
     np.testing.assert_array_equal(loop.submitted[-1], [2.0, 0.0, 0.0])
+
+
+class _Gizmo:
+    def __init__(self) -> None:
+        self.callbacks = []
+        self.position = np.array([1.0, 0.0, 0.0])
+        self.wxyz = np.array([1.0, 0.0, 0.0, 0.0])
+
+    def on_update(self, fn):
+        self.callbacks.append(fn)
+        return fn
+
+
+class _EeTarget:
+    """The router's two paths: supervisory → pending, continuous → the loop."""
+
+    def __init__(self, loop: _Loop) -> None:
+        self.loop, self.supervisory, self.pending = loop, True, []
+
+    def move(self, p_world_ee, R_world_ee) -> None:
+        if self.supervisory:
+            self.pending.append(p_world_ee.copy())
+        else:
+            self.loop.update_targets(p_world_ee=p_world_ee)
+
+
+def test_a_supervisory_drag_ending_after_the_mode_was_left_moves_nothing():
+    """Unticking *Supervisory mode* discards the pending target and never moves the
+    robot; viser may run the drag's end callback after the untick's, and that end must
+    not send the dragged pose (it did: the continuous path took it). A drag begun in
+    continuous mode afterwards sends as usual."""
+    gizmo, loop = _Gizmo(), _Loop()
+    target = _EeTarget(loop)
+    scene = _wired(gizmo, loop, target)
+    callback = gizmo.callbacks[0]
+    callback(SimpleNamespace(phase="start", client_id=1))
+    gizmo.position = np.array([1.2, 0.0, 0.0])
+    callback(SimpleNamespace(phase="update", client_id=1))
+    assert len(target.pending) == 2 and loop.submitted == []  # start, update
+    target.supervisory = False  # the untick (its callback ran first)
+    gizmo.position = np.array([1.3, 0.0, 0.0])
+    callback(SimpleNamespace(phase="update", client_id=1))
+    callback(SimpleNamespace(phase="end", client_id=1))
+    assert loop.submitted == [] and len(target.pending) == 2
+    assert scene.reverted == ["ee", "ee"]  # the gizmo goes back to the commanded target
+    callback(SimpleNamespace(phase="start", client_id=1))  # a continuous drag
+    callback(SimpleNamespace(phase="end", client_id=1))
+    assert len(loop.submitted) == 2
+    np.testing.assert_array_equal(loop.submitted[-1], [1.3, 0.0, 0.0])
