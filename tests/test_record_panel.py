@@ -20,6 +20,7 @@ import pytest
 from test_simulate import midpoint_differences
 
 from space_teleop.app.cli import build_parser, main
+from space_teleop.app.errors import AppError
 from space_teleop.app.headless.command_log import read_log
 from space_teleop.app.headless.trace import read_csv
 from space_teleop.app.link.model import LinkSettings
@@ -76,6 +77,7 @@ def test_record_writes_the_session_folder(recorded: Path, sandbox: Sandbox) -> N
     assert "saved" in sandbox.gui.recording.status.content
     summary = json.loads((recorded / "summary.json").read_text())
     assert summary["end"] == "stopped" and summary["rate_hz"] == RATE
+    assert summary["stopped_by"] == "operator"
     assert 2.0 < summary["duration_s"] < 4.0
     assert summary["joint_limit_violations"]["count"] == 0
 
@@ -146,12 +148,42 @@ def test_server_stop_while_recording_writes_a_complete_folder(
     assert sorted(p.name for p in folder.iterdir()) == FILES
     summary = json.loads((folder / "summary.json").read_text())
     assert summary["end"] == "stopped" and summary["steps"] > 100
+    assert summary["stopped_by"] == "server stopping"
+
+
+def test_a_recording_stops_itself_at_its_limit_and_is_saved(sandbox: Sandbox) -> None:
+    """The rows are held in memory (≈ 48 MB a minute at 1 kHz): at ``--record-limit``
+    of robot time the recording stops itself, is saved as if Stop had been pressed, and
+    says why (status line, summary)."""
+    rec = sandbox.gui.recording
+    saved = len(rec.saved)
+    rec.limit_s = 1.0
+    try:
+        assert rec.start()
+        wait_for(lambda: not rec.recording, 10.0, "the recording to stop at its limit")
+        wait_for(lambda: len(rec.saved) == saved + 1, 60.0, "the session saved")
+    finally:
+        rec.limit_s = 300.0
+        if rec.recording:
+            rec.stop().join(60.0)
+    summary = json.loads((rec.saved[-1] / "summary.json").read_text())
+    assert summary["stopped_by"] == "limit" and summary["end"] == "limit"
+    assert summary["steps"] == RATE * 1.0  # the loop counts them: exactly the limit
+    assert "1 s limit" in rec.status.content
+
+
+@pytest.mark.parametrize("limit", [0.0, -5.0, float("nan"), 1e6])
+def test_a_record_limit_out_of_range_is_refused(space_robot: RobotModel, limit: float) -> None:
+    with pytest.raises(AppError, match="record limit must be in"):
+        Sandbox(space_robot, port=free_port(), record_limit_s=limit)
 
 
 def test_runs_dir_option() -> None:
     args = build_parser().parse_args(["serve", "--runs-dir", "/tmp/somewhere"])
     assert args.runs_dir == Path("/tmp/somewhere")
     assert build_parser().parse_args(["serve"]).runs_dir == Path("runs")
+    assert build_parser().parse_args(["serve"]).record_limit == 300.0
+    assert build_parser().parse_args(["serve", "--record-limit", "60"]).record_limit == 60.0
 
 
 def test_browser_record_stop_and_download(sandbox: Sandbox) -> None:

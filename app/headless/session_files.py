@@ -155,6 +155,7 @@ def write_session(
                 "duration_s": session.duration_s,
                 "commands": len(session.commands),
                 "end": meta["end"],
+                "stopped_by": meta.get("stopped_by"),  # operator, limit, server stopping
                 "link": meta.get("link"),
             }
         )

@@ -26,7 +26,8 @@ STOP = Command("stop")
 HANDOVER = Command("handover")  # stop and send the final snapshot (a faster loop takes over)
 RESET_STATS = Command("reset_stats")
 RECORD_STOP = Command("record_stop")  # end the session recording (its last chunk comes back)
-# Command("record_start", (recording_id,)): record from the next tick (app/loop/record.py)
+# Command("record_start", (recording_id, limit_s)): record from the next tick, for at
+# most limit_s [s] of robot time (None: no limit) (app/loop/record.py)
 
 
 def load_spec(robot: RobotModel) -> LoadSpec:
@@ -105,7 +106,7 @@ def child_main(
         elif command == RESET_STATS:
             loop.reset_stats()
         elif command.name == "record_start":
-            loop.start_recording(command.args[0], emit_chunk)
+            loop.start_recording(command.args[0], emit_chunk, *command.args[1:2])
         elif command == RECORD_STOP:
             loop.stop_recording()
         elif link is not None and command.name == "link":

@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import dataclasses
 import logging
+import math
 import threading
 import time
 from collections.abc import Callable
@@ -122,11 +123,17 @@ class ControlLoop(LoopCommands):
 
     # ------------------------------------------------------------------ recording
 
-    def start_recording(self, recording_id: int, emit: Callable[[StepChunk], None]) -> None:
+    def start_recording(
+        self,
+        recording_id: int,
+        emit: Callable[[StepChunk], None],
+        limit_s: float | None = None,
+    ) -> None:
         """Record every step and command from the next tick on (:mod:`.record`); the
         chunks go to ``emit`` in the loop's thread. With the loop thread running the
-        switch happens at its next tick, else at once (a tick boundary either way)."""
-        self._switch_recording(("start", int(recording_id), emit))
+        switch happens at its next tick, else at once (a tick boundary either way).
+        ``limit_s`` [s]: the recording ends by itself after that much robot time."""
+        self._switch_recording(("start", int(recording_id), emit, limit_s))
 
     def stop_recording(self, why: str = "stopped") -> None:
         """End a recording (its last chunk goes to ``emit``); nothing if none runs."""
@@ -140,9 +147,12 @@ class ControlLoop(LoopCommands):
         if request[0] == "start":
             if self.recorder is not None:
                 self.recorder.finish("replaced by a new recording")
-            _, recording_id, emit = request
+            _, recording_id, emit, limit_s = request
             start = record_start(self)
-            self.recorder = StepRecorder(recording_id, emit, start, self.robot.nq, self.robot.n)
+            rows = None if limit_s is None else max(1, math.ceil(limit_s * self.rate - 1e-9))
+            self.recorder = StepRecorder(
+                recording_id, emit, start, self.robot.nq, self.robot.n, max_rows=rows
+            )
         elif self.recorder is not None:
             recorder, self.recorder = self.recorder, None
             recorder.finish(request[1])
@@ -299,8 +309,8 @@ class ControlLoop(LoopCommands):
                 self._step_once()
         self._stats.tick(now, time.perf_counter() - t_start, self.paused)
         self._snapshot = self._make_snapshot()
-        if self.recorder is not None:
-            self.recorder.tick_done()
+        if self.recorder is not None and self.recorder.tick_done():
+            self.recorder = None  # it reached its limit and ended
 
     def _make_snapshot(self) -> Snapshot:
         main = self.main

@@ -301,12 +301,12 @@ class LoopProcess(LoopCommands):
     def reset_stats(self) -> None:
         self.submit(RESET_STATS)
 
-    def start_recording(self, recording_id: int, emit: Any) -> None:
+    def start_recording(self, recording_id: int, emit: Any, limit_s: float | None = None) -> None:
         """Record in the loop process from its next tick; its chunks go to ``emit``
         (:class:`~.record.StepChunk`, called in a reader thread). Out of band: never
-        delayed by a simulated link."""
+        delayed by a simulated link. ``limit_s``: as :meth:`ControlLoop.start_recording`."""
         self._record_sink = emit
-        LoopProcess.submit(self, Command("record_start", (int(recording_id),)))
+        LoopProcess.submit(self, Command("record_start", (int(recording_id), limit_s)))
 
     def stop_recording(self, why: str = "stopped") -> None:
         """End the recording; its last chunk follows through ``emit``."""

@@ -34,6 +34,7 @@ from space_teleop.planner.types import Targets
 from .messages import Command, Snapshot
 
 CHUNK_STEPS = 1000  # rows per chunk: one message a second at 1 kHz
+LIMIT = "limit"  # the end reason of a recording that reached its length limit
 
 
 class LinkOrigin(NamedTuple):
@@ -113,8 +114,10 @@ class StepRecorder:
         nq: int,
         n: int,
         chunk_steps: int | None = None,
+        max_rows: int | None = None,
     ) -> None:
         self.recording_id = int(recording_id)
+        self.max_rows = max_rows  # rows (executed steps) after which it ends by itself
         self._emit = emit
         self._start: RecordStart | None = start
         self.constraint_names = start.constraint_names
@@ -183,11 +186,16 @@ class StepRecorder:
             b["out_of_reach"][k] = result.ee_out_of_reach
         self._count = k + 1
 
-    def tick_done(self) -> None:
-        """End of a tick: hand over a full chunk."""
+    def tick_done(self) -> bool:
+        """End of a tick: hand over a full chunk; True when the recording has reached
+        ``max_rows`` and ended (its last chunk says ``"limit"``)."""
         self.ticks += 1
+        if self.max_rows is not None and self.rows + self._count >= self.max_rows:
+            self._flush(LIMIT)
+            return True
         if self._count >= self._chunk_steps:
             self._flush(None)
+        return False
 
     def finish(self, why: str) -> None:
         """End the recording: the last chunk (possibly empty) carries ``why``."""

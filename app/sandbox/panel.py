@@ -34,7 +34,7 @@ from .phone import add_phone_layout
 from .planned import PlannedReach, real_search
 from .plots import build_plots, plot_specs
 from .publisher import Publisher
-from .record_panel import SessionRecording
+from .record_panel import DEFAULT_LIMIT_S, SessionRecording
 from .roles import Roles
 from .scene import Scene, Shown
 from .teaching import TeachingTab
@@ -70,9 +70,11 @@ class SandboxGui:
         roles: Roles,
         publish_rate: float = 30.0,
         runs_dir: Any = None,
+        record_limit_s: float = DEFAULT_LIMIT_S,
     ) -> None:
         self.server = server
         self.runs_dir = runs_dir  # where session recordings go (None: ./runs)
+        self.record_limit_s = record_limit_s  # [s] a recording's longest
         self.loop = loop
         self.robot = robot
         self.roles = roles
@@ -137,7 +139,9 @@ class SandboxGui:
             on(self.pose_task, self._on_pose_task)
             buttons = gui.add_button_group("Run", ("Pause", "Resume", "Step", "Reset"))
             on(buttons, self._on_run_button, "on_click")
-            self.recording = SessionRecording(gui, self.gate, self.loop, robot, self.runs_dir)
+            self.recording = SessionRecording(
+                gui, self.gate, self.loop, robot, self.runs_dir, self.record_limit_s
+            )
             t = snap.targets
             with gui.add_folder("End-effector target"):
                 self.ee_position = self._number_field(

@@ -9,7 +9,10 @@ scene recording: :mod:`..headless.session_files`) and sends it, zipped, to the b
 that pressed Stop (``ClientHandle.send_file_download``). Only the driver records.
 
 A server that stops while recording ends the recording first and writes the folder
-(temporary name, renamed when complete); nothing is sent then.
+(temporary name, renamed when complete); nothing is sent then. The loop ends a
+recording by itself after ``limit_s`` of robot time (``serve --record-limit``, default
+:data:`DEFAULT_LIMIT_S`: the rows are held in memory, ≈ 48 MB a minute at 1 kHz on the
+default robot); it is then saved and sent as if Stop had been pressed, and says so.
 """
 
 from __future__ import annotations
@@ -33,6 +36,7 @@ from ..headless.session_files import (
     zip_folder,
 )
 from ..loop.child import load_spec
+from ..loop.record import LIMIT
 from .gate import ClientGate
 
 log = logging.getLogger(__name__)
@@ -40,6 +44,8 @@ log = logging.getLogger(__name__)
 DEFAULT_RUNS_DIR = Path("runs")
 RECORD, STOP = "Record", "Stop recording"
 LAST_CHUNK_TIMEOUT_S = 5.0  # [s] for the loop's last chunk after a stop
+DEFAULT_LIMIT_S = 300.0  # [s] of robot time a recording may last (≈ 240 MB at 1 kHz)
+MAX_LIMIT_S = 3600.0  # [s] the largest --record-limit
 
 
 class SessionRecording:
@@ -52,16 +58,22 @@ class SessionRecording:
         loop: Any,
         robot: RobotModel,
         runs_dir: Path | None = None,
+        limit_s: float = DEFAULT_LIMIT_S,
     ) -> None:
         self.gate, self.loop, self.robot = gate, loop, robot
+        self.limit_s = float(limit_s)  # [s] robot time, then the recording stops itself
         self.runs_dir = Path(DEFAULT_RUNS_DIR if runs_dir is None else runs_dir)
         self.buttons = gui.add_button_group("Session", (RECORD, STOP))
         gate.on(self.buttons, self._on_click, "on_click")
-        self.status = gui.add_markdown(f"Session recording: off · saves to `{self.runs_dir}/`")
+        self.status = gui.add_markdown(
+            f"Session recording: off · saves to `{self.runs_dir}/` · at most "
+            f"{self.limit_s:g} s each"
+        )
         self._lock = threading.Lock()
         self._ids = 0
         self.session: RecordedSession | None = None  # the one recording now
         self._meta: dict[str, Any] = {}
+        self._client: Any = None  # the browser that pressed Record (for a limit's stop)
         self._ticker: threading.Thread | None = None
         self._writer: threading.Thread | None = None
         self.saved: list[Path] = []  # folders written, oldest first
@@ -92,8 +104,9 @@ class SessionRecording:
             self._ids += 1
             session = RecordedSession(self._ids)
             self._meta = {"started_utc": _utc(), "link_at_start": _link(self.loop)}
+            self._client = getattr(event, "client", None)
             try:
-                self.loop.start_recording(session.recording_id, session.add)
+                self.loop.start_recording(session.recording_id, session.add, self.limit_s)
             except Exception as exc:  # the loop is down or restarting
                 self.gate.notify(event, "Recording", f"could not start: {exc}")
                 return False
@@ -102,8 +115,11 @@ class SessionRecording:
         self._ticker.start()
         return True
 
-    def stop(self, event: Any = None, *, send: bool = True) -> threading.Thread | None:
-        """End the recording and save it in a thread (returned); None if none ran."""
+    def stop(
+        self, event: Any = None, *, send: bool = True, why: str = "operator"
+    ) -> threading.Thread | None:
+        """End the recording and save it in a thread (returned); None if none ran.
+        ``why`` (who stopped it) goes into the summary."""
         with self._lock:
             session, self.session = self.session, None
             if session is None:
@@ -114,6 +130,9 @@ class SessionRecording:
             except Exception as exc:  # the loop is gone: save what came
                 log.warning("stopping the recording in the loop failed: %r", exc)
             client = getattr(event, "client", None) if send else None
+            if send and event is None:  # stopped by its limit: to the browser that started it
+                client = self._client
+            self._meta["stopped_by"] = why
             self._set_status("Session recording: saving …")
             writer = threading.Thread(
                 target=self._save, args=(session, dict(self._meta), client), daemon=True,
@@ -125,7 +144,7 @@ class SessionRecording:
 
     def shutdown(self, timeout: float = 60.0) -> None:
         """The server stops: end and write a recording in progress, wait for a save."""
-        writer = self.stop(send=False) if self.session is not None else self._writer
+        writer = self.stop(send=False, why="server stopping") if self.session else self._writer
         if writer is not None:
             writer.join(timeout)
 
@@ -157,8 +176,15 @@ class SessionRecording:
         self.saved.append(folder)
         text = (
             f"Session recording: saved `{folder}` ({session.duration_s:.1f} s, "
-            f"{len(session.commands)} commands)"
-        )
+            f"{len(session.commands)} commands"
+            + (f"; stopped at its {self.limit_s:g} s limit)" if meta["stopped_by"] == "limit"
+               else ")")
+        )  # fmt: skip
+        if meta["stopped_by"] == "limit":
+            self.gate.notify_client(
+                client, "Recording",
+                f"stopped at its {self.limit_s:g} s limit (serve --record-limit) and saved",
+            )  # fmt: skip
         self._set_status(text)
         log.info("session recording saved to %s", folder)
         if client is not None:
@@ -172,10 +198,13 @@ class SessionRecording:
             session = self.session
             if session is None:
                 return
+            if session.done.is_set() and session.end == LIMIT:  # the loop ended it
+                self.stop(why="limit")
+                return
             self._set_status(
                 f"Session recording: ● {session.duration_s:.1f} s, {len(session.commands)} commands"
             )
-            time.sleep(0.5)
+            session.done.wait(0.5)
 
     def _set_status(self, text: str) -> None:
         try:

@@ -34,7 +34,7 @@ from ..options import add_algorithm_option, add_rate_option, add_robot_options, 
 from .inbound import InboundGate
 from .net import check_port_free
 from .panel import SandboxGui
-from .record_panel import DEFAULT_RUNS_DIR
+from .record_panel import DEFAULT_LIMIT_S, DEFAULT_RUNS_DIR, MAX_LIMIT_S
 from .roles import Roles
 from .viser_internals import bounded_http_paths, remove_share_url_handlers
 
@@ -88,11 +88,15 @@ class Sandbox:
         verbose: bool = False,
         link: LinkSettings | None = None,
         runs_dir: Path | None = None,
+        record_limit_s: float = DEFAULT_LIMIT_S,
     ) -> None:
         if not (0 < publish_rate <= 120):
             raise AppError(f"publish rate must be in (0, 120] Hz, got {publish_rate}")
         if max_restarts < 0:
             raise AppError(f"max restarts must be ≥ 0, got {max_restarts}")
+        if not (1.0 <= record_limit_s <= MAX_LIMIT_S):  # (a NaN fails too)
+            raise AppError(f"record limit must be in [1, {MAX_LIMIT_S:g}] s, got {record_limit_s}")
+        self.record_limit_s = float(record_limit_s)
         if not (0 <= port <= 65535):
             raise AppError(f"port must be in 0..65535, got {port}")
         self.robot = robot if robot is not None else default_robot()
@@ -170,8 +174,9 @@ class Sandbox:
         refuse_share_requests(server)
         try:
             self.gui = SandboxGui(
-                server, self.loop, self.robot, self.roles, self.publish_rate, self.runs_dir
-            )
+                server, self.loop, self.robot, self.roles, self.publish_rate, self.runs_dir,
+                self.record_limit_s,
+            )  # fmt: skip
             self.inbound = InboundGate.install(server, self.gui)
         except Exception:
             server.stop()
@@ -241,6 +246,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="where the panel's Record button saves sessions (default ./runs; created "
         "when the first one is saved)",
     )
+    parser.add_argument(
+        "--record-limit",
+        type=float,
+        default=DEFAULT_LIMIT_S,
+        metavar="SECONDS",
+        help=f"a recording stops by itself (saved and sent) after this robot time "
+        f"(1–{MAX_LIMIT_S:g}; default {DEFAULT_LIMIT_S:g}: ≈ 240 MB held at 1 kHz)",
+    )
     add_link_options(parser)
 
 
@@ -288,6 +301,7 @@ def run(args: argparse.Namespace) -> int:
         verbose=False,
         link=link_settings(args) if link_given(args) else None,
         runs_dir=args.runs_dir,
+        record_limit_s=args.record_limit,
     )
     for signum in (signal.SIGTERM, signal.SIGHUP):
         signal.signal(signum, _raise_stop)
