@@ -37,7 +37,9 @@ SUBCOMMANDS: dict[str, tuple[str, str]] = {
 }
 
 
-def build_parser() -> argparse.ArgumentParser:
+def build_parser(command: str | None = None) -> argparse.ArgumentParser:
+    """The command line's parser; ``command``: build only that subcommand's options
+    (see :func:`.options.add_subcommands`), None: all of them."""
     parser = argparse.ArgumentParser(
         prog="space-teleop",
         description=(
@@ -45,12 +47,11 @@ def build_parser() -> argparse.ArgumentParser:
             "With no subcommand, starts the sandbox on http://127.0.0.1:8080."
         ),
     )
-    add_subcommands(parser, SUBCOMMANDS, "command", "COMMAND")
+    add_subcommands(parser, SUBCOMMANDS, "command", "COMMAND", only=command)
     return parser
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = build_parser()
     args_list = list(sys.argv[1:] if argv is None else argv)
     if not args_list or args_list[0].startswith("-") and args_list[0] not in ("-h", "--help"):
         args_list.insert(0, "serve")
@@ -58,6 +59,9 @@ def main(argv: list[str] | None = None) -> int:
         from .bench import with_default_target
 
         args_list = with_default_target(args_list)
+    # only the named subcommand's module is imported; "" (top-level --help): none
+    command = args_list[0] if args_list[0] in SUBCOMMANDS else ""
+    parser = build_parser(command)
     args = parser.parse_args(args_list)
     try:
         return int(args._run(args) or 0)

@@ -33,13 +33,23 @@ from .errors import AppError, check_regular_file
 
 
 def add_subcommands(
-    parser: argparse.ArgumentParser, table: dict[str, tuple[str, str]], dest: str, metavar: str
+    parser: argparse.ArgumentParser,
+    table: dict[str, tuple[str, str]],
+    dest: str,
+    metavar: str,
+    only: str | None = None,
 ) -> None:
     """One subparser per ``name -> (module, help)`` of ``table``; each module has
-    ``add_arguments(parser)`` and ``run(args) -> int`` (set as ``args._run``)."""
+    ``add_arguments(parser)`` and ``run(args) -> int`` (set as ``args._run``).
+
+    ``only``: the subcommand the command line names — only its module is imported and
+    its options added (the others get their name and help: ``--help`` and a start do
+    not import every subcommand's dependencies); None imports them all."""
     sub = parser.add_subparsers(dest=dest, metavar=metavar)
     for name, (module_name, help_text) in table.items():
         sub_parser = sub.add_parser(name, help=help_text, description=help_text)
+        if only is not None and name != only:
+            continue
         module = importlib.import_module(module_name)
         module.add_arguments(sub_parser)
         sub_parser.set_defaults(_run=module.run)

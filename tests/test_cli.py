@@ -35,11 +35,16 @@ def test_console_script_from_another_directory(tmp_path):
 
 
 @pytest.mark.parametrize("command", [*sorted(SUBCOMMANDS), *(f"bench {t}" for t in TARGETS)])
-def test_every_subcommand_has_help(command, tmp_path):
-    args = [sys.executable, "-m", "space_teleop.app.cli", *command.split(), "--help"]
-    proc = _run(args, tmp_path)
-    assert proc.returncode == 0, proc.stderr
-    assert "usage:" in proc.stdout
+def test_every_subcommand_has_help(command, capsys):
+    """In process (main() as the console script calls it; the console script itself
+    runs in a fresh interpreter in the test above): exit 0 and a usage line."""
+    from space_teleop.app.cli import main
+
+    with pytest.raises(SystemExit) as exit_info:
+        main([*command.split(), "--help"])
+    assert exit_info.value.code == 0
+    out = capsys.readouterr().out
+    assert out.startswith(f"usage: space-teleop {command}")
 
 
 def test_bench_json_lists_every_solver(tmp_path):
@@ -73,3 +78,19 @@ def test_every_subpackage_is_packaged():
             rel = init.parent.relative_to(root / top).parts
             found.add(".".join(("space_teleop", top, *rel)))
     assert found == listed
+
+
+def test_top_level_help_imports_no_subcommand(tmp_path):
+    """`space-teleop --help` builds only the subcommands' names: none of their modules
+    (viser, the sandbox, the sweep…) is imported, so it answers in well under a second
+    of imports (3.1 s when every module was imported)."""
+    code = (
+        "import sys\n"
+        "from space_teleop.app.cli import SUBCOMMANDS, main\n"
+        "try:\n    main(['--help'])\nexcept SystemExit:\n    pass\n"
+        "loaded = [m for m, _ in SUBCOMMANDS.values() if m in sys.modules]\n"
+        "print('LOADED', loaded, 'viser' in sys.modules)\n"
+    )
+    proc = _run([sys.executable, "-c", code], tmp_path)
+    assert proc.returncode == 0, proc.stderr
+    assert "LOADED [] False" in proc.stdout
