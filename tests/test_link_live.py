@@ -55,6 +55,13 @@ def sandbox(space_robot: RobotModel) -> Iterator[Sandbox]:
     sb.stop()
 
 
+def _taken(loop: LinkedLoop, command_id: int) -> bool:
+    """The telemetry shows the command ``command_id`` taken (None before the first
+    telemetry arrives: with a warm cache the compiled loop can be up before it)."""
+    telemetry = loop.telemetry
+    return telemetry is not None and telemetry.last_command_id >= command_id
+
+
 def loop_of(sb: Sandbox) -> LinkedLoop:
     assert isinstance(sb.loop, LinkedLoop)
     return sb.loop
@@ -138,7 +145,8 @@ def test_commands_arrive_in_order_and_solver_switch_and_reset_apply_at_arrival(
     loop.record = True
     loop.received_log.clear()
     loop.update_targets(p_world_ee=target)
-    wait_for(lambda: loop.now_s() > loop.predictor._pending[-1].t_sent_s + 0.4, 5.0, "0.4 s")
+    moved = loop.predictor._pending[-1]
+    wait_for(lambda: loop.now_s() > moved.t_sent_s + 0.4, 5.0, "0.4 s")
     loop.set_solver("rns-strict")
     switch = loop.predictor._pending[-1]
     wait_for(lambda: loop.now_s() > switch.t_sent_s + 0.3, 5.0, "0.3 s")
@@ -149,7 +157,7 @@ def test_commands_arrive_in_order_and_solver_switch_and_reset_apply_at_arrival(
     wait_for(lambda: loop.predicted.settings.solver == "rns-strict", 2.0, "the phantom's switch")
     # ... the telemetry only one round trip after each was sent.
     assert loop.snapshot.settings.solver == "hybrid"
-    wait_for(lambda: loop.telemetry.last_command_id >= reset.id, 10.0, "the reset's telemetry")
+    wait_for(lambda: _taken(loop, reset.id), 10.0, "the reset's telemetry")
     wait_for(lambda: len(loop.in_flight()) == 0, 5.0, "nothing in flight")
     loop.record = False
     log = [t for _, t in loop.received_log]
@@ -167,7 +175,9 @@ def test_commands_arrive_in_order_and_solver_switch_and_reset_apply_at_arrival(
         first = next(t for t in log if t.last_command_id >= command.id)
         assert due + 1 <= first.tick <= due + every, (command.command.name, due, first.tick)
         assert applied(first), command.command.name
-        assert not any(applied(t) for t in log if t.last_command_id < command.id)
+        # not before it (from the target's arrival on: before it, a fresh sandbox's
+        # target is the home one that the reset restores)
+        assert not any(applied(t) for t in log if moved.id <= t.last_command_id < command.id)
     after_reset = next(t for t in log if t.last_command_id >= reset.id)
     assert np.abs(after_reset.snapshot.q[7:] - home[7:]).max() < 1e-3  # back home
     loop.set_solver("hybrid")
@@ -186,7 +196,7 @@ def test_a_delay_change_applies_to_packets_sent_after_it(sandbox: Sandbox) -> No
         loop.update_settings(ee_gain=1.2)
         fast = loop.predictor._pending[-1]
         assert [c.id for c in loop.in_flight()] == [slow.id, fast.id]
-        wait_for(lambda: loop.telemetry.last_command_id >= fast.id, 10.0, "both taken")
+        wait_for(lambda: _taken(loop, fast.id), 10.0, "both taken")
     finally:
         loop.set_delays(up_s=UP)
         loop.record = False
@@ -366,7 +376,7 @@ def test_a_restarted_loop_process_keeps_the_clock_and_takes_what_was_in_flight(
         before = loop._raw.tick
         loop._active.process.kill()
         wait_for(lambda: loop.restarts == 1, 20.0, "the restart")
-        wait_for(lambda: loop.telemetry.last_command_id >= sent.id, 20.0, "the command taken")
+        wait_for(lambda: _taken(loop, sent.id), 20.0, "the command taken")
         shown = loop.telemetry
         assert shown.snapshot.settings.ee_gain == pytest.approx(1.3)
         assert shown.tick > before  # the clock went on (no restart at tick 0)
@@ -389,7 +399,7 @@ def test_fast_start_keeps_the_link_clock_through_the_handover(space_robot: Robot
         wait_for(lambda: loop.compiled, 120.0, "the compiled planner")
         loop.update_settings(ee_gain=1.4)
         second = loop.predictor._pending[-1]
-        wait_for(lambda: loop.telemetry.last_command_id >= second.id, 10.0, "both taken")
+        wait_for(lambda: _taken(loop, second.id), 10.0, "both taken")
         log = [t for _, t in loop.received_log]
         assert [t.tick for t in log] == sorted(t.tick for t in log)
         gains = [t.snapshot.settings.ee_gain for t in log if t.last_command_id >= first.id]

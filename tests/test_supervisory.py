@@ -226,7 +226,11 @@ def test_a_supervisory_drag_sends_nothing_and_send_sends_exactly_the_pending_tar
             5.0,
             "the queue line",
         )
-        wait_until(lambda: loop.telemetry.last_command_id >= sent.id, 10.0, "the target taken")
+        wait_until(
+            lambda: loop.telemetry is not None and loop.telemetry.last_command_id >= sent.id,
+            10.0,
+            "the target taken",
+        )
     finally:
         loop.record = False
     log = [t for _, t in loop.received_log]
