@@ -397,6 +397,10 @@ def test_fast_start_keeps_the_link_clock_through_the_handover(space_robot: Robot
         loop.update_settings(ee_gain=1.3)
         first = loop.predictor._pending[-1]
         wait_for(lambda: loop.compiled, 120.0, "the compiled planner")
+        # With a warm cache the compiled loop can be up before the first command has
+        # crossed the uplink: send the second once the first shows, so that the first
+        # telemetry after the first command has its gain (not both at once).
+        wait_for(lambda: _taken(loop, first.id), 10.0, "the first taken")
         loop.update_settings(ee_gain=1.4)
         second = loop.predictor._pending[-1]
         wait_for(lambda: _taken(loop, second.id), 10.0, "both taken")
