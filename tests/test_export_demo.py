@@ -70,8 +70,13 @@ def _screenshots(directory: Path) -> tuple[bytes, bytes, str, list[str]]:
                 page.wait_for_selector("canvas", timeout=30_000)
                 page.wait_for_timeout(2500)
                 first = page.screenshot()
-                page.wait_for_timeout(1500)
-                second = page.screenshot()
+                # Under load the recording may still be loading at the first picture:
+                # another every 1.5 s until the view has changed (or 8 tries).
+                for _ in range(8):
+                    page.wait_for_timeout(1500)
+                    second = page.screenshot()
+                    if not _same_view(first, second):
+                        break
                 return first, second, page.url, errors
             finally:
                 browser.close()
@@ -80,14 +85,18 @@ def _screenshots(directory: Path) -> tuple[bytes, bytes, str, list[str]]:
         server.wait(10)
 
 
-def _assert_moving(first: bytes, second: bytes) -> None:
+def _same_view(first: bytes, second: bytes) -> bool:
     from PIL import Image, ImageChops
 
     # The 3D view only: below the notification toast, above the playback bar (whose
     # time label changes anyway).
     a = Image.open(io.BytesIO(first)).convert("RGB").crop((0, 160, 800, 540))
     b = Image.open(io.BytesIO(second)).convert("RGB").crop((0, 160, 800, 540))
-    assert ImageChops.difference(a, b).getbbox() is not None, "identical: the robot is not moving"
+    return ImageChops.difference(a, b).getbbox() is None
+
+
+def _assert_moving(first: bytes, second: bytes) -> None:
+    assert not _same_view(first, second), "identical: the robot is not moving"
 
 
 def test_demo_plays_in_a_browser(demo_dir: Path):
