@@ -46,11 +46,9 @@ class _Loop:
 
 def _wired(gizmo, loop: _Loop, ee_target=None) -> SimpleNamespace:
     scene = SimpleNamespace(
-        dragging={}, stale_drags=set(), supervised_drags=set(), on_ee_edit=None,
-        ee_target=ee_target, reverted=[],
+        dragging={}, stale_drags=set(), on_ee_edit=None, ee_target=ee_target, reverted=[],
     )  # fmt: skip
     scene.revert_gizmo = scene.reverted.append
-    scene._supervisory = lambda key: Scene._supervisory(scene, key)
     gate = SimpleNamespace(
         roles=SimpleNamespace(may_drive=lambda client_id: True),
         command=lambda event, fn: fn() is None,
@@ -117,7 +115,8 @@ def test_a_supervisory_drag_ending_after_the_mode_was_left_moves_nothing():
     gizmo.position = np.array([1.2, 0.0, 0.0])
     callback(SimpleNamespace(phase="update", client_id=1))
     assert len(target.pending) == 2 and loop.submitted == []  # start, update
-    target.supervisory = False  # the untick (its callback ran first)
+    target.supervisory = False  # the untick (its callback ran first), and what the
+    Scene.interrupt_drags(scene, ("ee",))  # panel then calls (SupervisoryControls.on_continuous)
     gizmo.position = np.array([1.3, 0.0, 0.0])
     callback(SimpleNamespace(phase="update", client_id=1))
     callback(SimpleNamespace(phase="end", client_id=1))

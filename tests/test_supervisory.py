@@ -243,6 +243,28 @@ def test_a_supervisory_drag_sends_nothing_and_send_sends_exactly_the_pending_tar
     assert all(np.array_equal(t.snapshot.targets.p_world_ee, start) for t in before_ack)
 
 
+def test_switching_off_ignores_an_ee_drag_in_progress_until_it_ends(
+    sandbox: Sandbox, client: WsClient
+) -> None:
+    """The untick tells the scene (Scene.interrupt_drags): an ee drag still in progress
+    — its end not handled yet — is ignored until it ends, so that end cannot send the
+    dragged pose in continuous mode (tests/test_scene.py: the callbacks' side)."""
+    gui = sandbox.gui
+    target, scene = gui.ee_target, gui.scene
+    _settle(sandbox)
+    _set(client, gui.link.supervisory.checkbox, True)
+    wait_until(lambda: target.supervisory, 5.0, "supervisory mode")
+    scene.dragging["ee"] = client.client_id  # a drag whose end viser has not run yet
+    try:
+        _set(client, gui.link.supervisory.checkbox, False)
+        wait_until(lambda: not target.supervisory, 5.0, "continuous mode")
+        assert "ee" in scene.stale_drags
+        assert "base" not in scene.stale_drags and "obstacle" not in scene.stale_drags
+    finally:
+        scene.dragging.pop("ee", None)
+        scene.stale_drags.discard("ee")
+
+
 def test_switching_off_discards_the_pending_target_and_drags_send_again(
     sandbox: Sandbox, client: WsClient
 ) -> None:

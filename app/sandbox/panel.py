@@ -226,6 +226,8 @@ class SandboxGui:
 
         with tabs.add_tab("Link"):  # the simulated link and the phantom (issue #15)
             self.link = LinkTab(gui, self.gate, self.loop, robot, self.server, self.ee_target)
+        if self.link.supervisory is not None:  # leaving the mode: an ee drag ends ignored
+            self.link.supervisory.on_continuous = lambda: self.scene.interrupt_drags(("ee",))
 
     # ------------------------------------------------------------------ callbacks
 

@@ -143,7 +143,6 @@ class Scene:
         self.robot = robot
         self.dragging: dict[str, int | None] = {}  # gizmo key -> client id
         self.stale_drags: set[str] = set()  # gizmos dragged across a reset: ignored
-        self.supervised_drags: set[str] = set()  # drags begun in supervisory mode
         self.on_ee_edit: Callable[[], None] | None = None  # called before a driver's ee drag
         # The end-effector target's router (.ee_target.EeTarget): drags go to its move(),
         # the gizmo shows its shown() pose; None: straight to the loop, the loop's targets.
@@ -248,26 +247,12 @@ class Scene:
             if phase == "start":
                 self.dragging[key] = event.client_id
                 self.stale_drags.discard(key)
-                if self._supervisory(key):
-                    self.supervised_drags.add(key)
-                else:
-                    self.supervised_drags.discard(key)
             elif phase == "end":
                 self.dragging.pop(key, None)
                 if key in self.stale_drags:  # the drag that a reset interrupted ends
                     self.stale_drags.discard(key)
                     self.revert_gizmo(key)
                     return
-            if key in self.supervised_drags and not self._supervisory(key):
-                # A drag begun in supervisory mode whose updates (its end, run late by
-                # viser's thread pool) come after the mode was left: leaving the mode
-                # discarded its pending target and never moves the robot, so drop them.
-                if phase == "end":
-                    self.supervised_drags.discard(key)
-                self.revert_gizmo(key)
-                return
-            if phase == "end":
-                self.supervised_drags.discard(key)
             if event.client_id is None:
                 return  # a server-side pose write
             if not gate.roles.may_drive(event.client_id):
@@ -304,20 +289,19 @@ class Scene:
             else:
                 self.revert_gizmo(key)
 
-    def _supervisory(self, key: str) -> bool:
-        """Whether the gizmo ``key``'s drags edit a pending target now (supervisory mode)."""
-        return key == "ee" and self.ee_target is not None and bool(self.ee_target.supervisory)
-
     def revert_gizmo(self, key: str) -> None:
         """Forget what the gizmo shows: the publisher writes the loop's targets back."""
         for suffix in ("", "_wxyz"):
             self._shown.forget(f"gizmo:{key}{suffix}")
 
-    def interrupt_drags(self) -> None:
-        """After a reset: a drag in progress started from the old targets; ignore it
-        until it ends."""
-        self.stale_drags.update(self.dragging)
-        for key in list(self.dragging):
+    def interrupt_drags(self, keys: tuple[str, ...] | None = None) -> None:
+        """Ignore a drag in progress (of the gizmos ``keys``, None: all) until it ends:
+        after a reset it started from the old targets; after leaving supervisory mode
+        ("ee") it edited a pending target that was discarded, and its end — which
+        viser's thread pool may run after the untick — must not move the robot."""
+        dragged = [key for key in self.dragging if keys is None or key in keys]
+        self.stale_drags.update(dragged)
+        for key in dragged:
             self.revert_gizmo(key)
 
     def forget_client(self, client_id: int) -> None:

@@ -9,6 +9,7 @@ sent. The command queue with its arrival times is the Link tab's in-flight list.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from typing import Any
 
 import numpy as np
@@ -56,6 +57,9 @@ class SupervisoryControls:
 
     def __init__(self, gui: Any, gate: ClientGate, target: EeTarget, loop: Any) -> None:
         self.gate, self.target, self.loop = gate, target, loop
+        # called after switching back to continuous mode (the panel: a drag in progress
+        # is then ignored until it ends, Scene.interrupt_drags)
+        self.on_continuous: Callable[[], None] | None = None
         gui.add_markdown(EXPLAIN)
         self.checkbox = gui.add_checkbox("Supervisory mode", False)
         self.buttons = gui.add_button_group("Pending target", (SEND, DISCARD))
@@ -79,6 +83,8 @@ class SupervisoryControls:
         if on == self.target.supervisory:
             return
         message = self.target.set_supervisory(on)
+        if not on and self.on_continuous is not None:
+            self.on_continuous()
         if message is not None:
             self.gate.notify(event, "Pending target discarded", message)
         self.line.content = self.text()
