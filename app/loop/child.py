@@ -106,7 +106,8 @@ def child_main(
         elif command == RESET_STATS:
             loop.reset_stats()
         elif command.name == "record_start":
-            loop.start_recording(command.args[0], emit_chunk, *command.args[1:2])
+            recording_id, limit_s = command.args
+            loop.start_recording(recording_id, emit_chunk, limit_s)
         elif command == RECORD_STOP:
             loop.stop_recording()
         elif link is not None and command.name == "link":

@@ -129,9 +129,9 @@ class SessionRecording:
                 self.loop.stop_recording()
             except Exception as exc:  # the loop is gone: save what came
                 log.warning("stopping the recording in the loop failed: %r", exc)
-            client = getattr(event, "client", None) if send else None
-            if send and event is None:  # stopped by its limit: to the browser that started it
-                client = self._client
+            # the browser that pressed Stop; stopped by the limit: the one that pressed Record
+            client = self._client if event is None else getattr(event, "client", None)
+            client = client if send else None
             self._meta["stopped_by"] = why
             self._set_status("Session recording: saving …")
             writer = threading.Thread(
@@ -174,18 +174,17 @@ class SessionRecording:
             self.gate.notify_client(client, "Recording", f"saving failed: {exc}")
             return
         self.saved.append(folder)
-        text = (
+        at_limit = meta["stopped_by"] == "limit"
+        limit = f"; stopped at its {self.limit_s:g} s limit" if at_limit else ""
+        self._set_status(
             f"Session recording: saved `{folder}` ({session.duration_s:.1f} s, "
-            f"{len(session.commands)} commands"
-            + (f"; stopped at its {self.limit_s:g} s limit)" if meta["stopped_by"] == "limit"
-               else ")")
-        )  # fmt: skip
-        if meta["stopped_by"] == "limit":
+            f"{len(session.commands)} commands{limit})"
+        )
+        if at_limit:
             self.gate.notify_client(
                 client, "Recording",
                 f"stopped at its {self.limit_s:g} s limit (serve --record-limit) and saved",
             )  # fmt: skip
-        self._set_status(text)
         log.info("session recording saved to %s", folder)
         if client is not None:
             try:
