@@ -57,11 +57,18 @@ def serve_process(args: list[str], start_timeout: float, stop_timeout: float) ->
         process.wait(10)
 
 
-def stacks(process: subprocess.Popen) -> str:
-    """A hung ``serve``'s threads (SIGUSR1: faulthandler) and its last output; it is killed."""
+def dump_stacks(pid: int) -> None:
+    """Have a hung ``serve`` write every thread's stack to its stderr (its faulthandler
+    on SIGUSR1) and give it a second to do so."""
     with contextlib.suppress(ProcessLookupError):
-        os.kill(process.pid, signal.SIGUSR1)
+        os.kill(pid, signal.SIGUSR1)
         time.sleep(1.0)
+
+
+def stacks(process: subprocess.Popen) -> str:
+    """A hung ``serve``'s threads (:func:`dump_stacks`) and its last output; it is killed."""
+    dump_stacks(process.pid)
+    with contextlib.suppress(ProcessLookupError):
         os.killpg(process.pid, signal.SIGKILL)
     process.wait(10)
     out = process.stdout.read() if process.stdout is not None else ""

@@ -24,7 +24,7 @@ import numpy as np
 import pytest
 from conftest import COLD_CACHE, kernel_folder, kernels_cached
 from fake_planner import in_process_sandbox
-from serve_process import ctrl_c_default
+from serve_process import ctrl_c_default, dump_stacks
 from viser import _messages
 from ws_client import WsClient, wait_until
 
@@ -136,9 +136,7 @@ def wait_gone(served: Served, timeout: float) -> float:
         wait_until(lambda: not served.processes(), timeout)
     except AssertionError:
         left = served.processes()
-        with contextlib.suppress(ProcessLookupError):  # serve's faulthandler: its threads
-            os.kill(served.proc.pid, signal.SIGUSR1)
-            time.sleep(1.0)
+        dump_stacks(served.proc.pid)  # into served.log
         raise AssertionError(
             f"not every process exited within {timeout} s: {left}\n{served.log[-12_000:]}"
         ) from None

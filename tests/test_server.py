@@ -12,7 +12,7 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 from fake_planner import fake_factory
-from serve_process import ctrl_c_default
+from serve_process import ctrl_c_default, dump_stacks
 
 from space_teleop.app.cli import build_parser
 from space_teleop.app.errors import AppError, PortInUse
@@ -184,8 +184,7 @@ def test_cli_serves_and_stops_cleanly_on_ctrl_c() -> None:
         try:
             out, _ = proc.communicate(timeout=15.0)
         except subprocess.TimeoutExpired:
-            proc.send_signal(signal.SIGUSR1)  # serve's faulthandler: every thread's stack
-            time.sleep(1.0)
+            dump_stacks(proc.pid)
             proc.kill()
             out, err = proc.communicate(timeout=10.0)
             hung = f"serve did not stop in 15 s; its threads:\n{err[-12_000:]}"
