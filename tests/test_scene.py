@@ -2,80 +2,15 @@
 
 from __future__ import annotations
 
-import threading
+import asyncio
+import inspect
 import time
+from concurrent.futures import ThreadPoolExecutor
 from types import SimpleNamespace
 
 import numpy as np
 
 from space_teleop.app.sandbox.scene import Scene
-
-
-class _SlowGizmo:
-    """A gizmo whose first position read is slow: the GIL lost in the middle of a read."""
-
-    def __init__(self) -> None:
-        self.callbacks = []
-        self._position = np.array([1.0, 0.0, 0.0])
-        self.wxyz = np.array([1.0, 0.0, 0.0, 0.0])
-        self.first_read_started = threading.Event()
-        self._reads = 0
-
-    def on_update(self, fn):
-        self.callbacks.append(fn)
-        return fn
-
-    @property
-    def position(self) -> np.ndarray:
-        value = self._position.copy()
-        self._reads += 1
-        if self._reads == 1:
-            self.first_read_started.set()
-            time.sleep(0.2)  # holds the value read before the newer update arrives
-        return value
-
-
-class _Loop:
-    def __init__(self) -> None:
-        self.snapshot = SimpleNamespace(q=np.zeros(7))
-        self.submitted: list[np.ndarray] = []
-
-    def update_targets(self, **kwargs) -> None:
-        self.submitted.append(kwargs["p_world_ee"].copy())
-
-
-def _wired(gizmo, loop: _Loop, ee_target=None) -> SimpleNamespace:
-    scene = SimpleNamespace(
-        dragging={}, stale_drags=set(), on_ee_edit=None, ee_target=ee_target, reverted=[],
-    )  # fmt: skip
-    scene.revert_gizmo = scene.reverted.append
-    gate = SimpleNamespace(
-        roles=SimpleNamespace(may_drive=lambda client_id: True),
-        command=lambda event, fn: fn() is None,
-    )
-    Scene._wire(scene, gizmo, "ee", gate, loop, {})
-    return scene
-
-
-def test_overlapping_drag_callbacks_submit_the_pose_the_gizmo_ended_at():
-    """viser runs the two updates' callbacks in its thread pool, so they may overlap: the
-    older one reads the pose, the newer update lands and its callback submits at once;
-    the last command must still be the gizmo's final pose (it was lost without the
-    submit lock: the flood test's rare 'last target never applied')."""
-    gizmo, loop = _SlowGizmo(), _Loop()
-    _wired(gizmo, loop)
-    callback = gizmo.callbacks[0]
-    event = SimpleNamespace(phase="update", client_id=1)
-    older = threading.Thread(target=callback, args=(event,))
-    older.start()
-    assert gizmo.first_read_started.wait(5.0)
-    gizmo._position = np.array([2.0, 0.0, 0.0])  # the newer update, applied by viser
-    newer = threading.Thread(target=callback, args=(event,))
-    newer.start()
-    older.join(5.0)
-    newer.join(5.0)
-    assert len(loop.submitted) == 2
-    np.testing.assert_array_equal(loop.submitted[-1], [2.0, 0.0, 0.0])
 
 
 class _Gizmo:
@@ -87,6 +22,79 @@ class _Gizmo:
     def on_update(self, fn):
         self.callbacks.append(fn)
         return fn
+
+
+class _Loop:
+    def __init__(self) -> None:
+        self.snapshot = SimpleNamespace(q=np.zeros(7))
+        self.submitted: list[np.ndarray] = []
+
+    def update_targets(self, **kwargs) -> None:
+        self.submitted.append(kwargs["p_world_ee"].copy())
+
+
+def _wired(gizmo, loop: _Loop, ee_target=None, on_ee_edit=None) -> SimpleNamespace:
+    scene = SimpleNamespace(
+        dragging={}, stale_drags=set(), on_ee_edit=on_ee_edit, ee_target=ee_target, reverted=[],
+        _events=ThreadPoolExecutor(max_workers=1),
+    )  # fmt: skip
+    scene.revert_gizmo = scene.reverted.append
+    gate = SimpleNamespace(
+        roles=SimpleNamespace(may_drive=lambda client_id: True),
+        command=lambda event, fn: fn() is None,
+    )
+    Scene._wire(scene, gizmo, "ee", gate, loop, {})
+    return scene
+
+
+def _dispatch(pool: ThreadPoolExecutor, callback, event) -> None:
+    """What viser does with a gizmo event's callback (viser/_scene_api.py,
+    _dispatch_callback): an ``async def`` is awaited in the event loop, a plain one
+    is run in its thread pool."""
+    if inspect.iscoroutinefunction(callback):
+        asyncio.run(callback(event))
+    else:
+        pool.submit(callback, event)
+
+
+def _drained(scene: SimpleNamespace) -> None:
+    """Wait until the scene has handled every event queued so far."""
+    scene._events.submit(lambda: None).result(5.0)
+
+
+class _SlowDragging(dict):
+    """``Scene.dragging`` whose first write is slow: the thread handling a drag's start
+    preempted (a busy machine) before it records the drag."""
+
+    def __setitem__(self, key, value) -> None:
+        if not getattr(self, "slowed", False):
+            self.slowed = True
+            time.sleep(0.2)
+        super().__setitem__(key, value)
+
+
+def test_a_drags_events_are_handled_in_the_order_they_came():
+    """viser runs a plain callback in its thread pool, where a drag's events can be
+    handled out of order: a start overtaken by its update and its end left the drag in
+    ``dragging`` after it ended (so the gizmo no longer followed the target; seen in CI
+    as a supervisory drag whose end was handled after the mode was left, sending the
+    dragged pose). Dispatched as viser does, the events are handled as they came."""
+    gizmo, loop = _Gizmo(), _Loop()
+    scene = _wired(gizmo, loop)
+    scene.dragging = _SlowDragging()
+    callback = gizmo.callbacks[0]
+    with ThreadPoolExecutor(max_workers=4) as viser_pool:
+        _dispatch(viser_pool, callback, SimpleNamespace(phase="start", client_id=1))
+        gizmo.position = np.array([1.5, 0.0, 0.0])  # viser applies the update's pose first
+        _dispatch(viser_pool, callback, SimpleNamespace(phase="update", client_id=1))
+        gizmo.position = np.array([2.0, 0.0, 0.0])
+        _dispatch(viser_pool, callback, SimpleNamespace(phase="update", client_id=1))
+        _dispatch(viser_pool, callback, SimpleNamespace(phase="end", client_id=1))
+    _drained(scene)
+    assert scene.dragging.slowed
+    assert "ee" not in scene.dragging  # the end was handled after the start
+    assert len(loop.submitted) == 4
+    np.testing.assert_array_equal(loop.submitted[-1], [2.0, 0.0, 0.0])
 
 
 class _EeTarget:
@@ -110,7 +118,11 @@ def test_a_supervisory_drag_ending_after_the_mode_was_left_moves_nothing():
     gizmo, loop = _Gizmo(), _Loop()
     target = _EeTarget(loop)
     scene = _wired(gizmo, loop, target)
-    callback = gizmo.callbacks[0]
+
+    def callback(event: SimpleNamespace) -> None:  # as viser calls it, then handled
+        asyncio.run(gizmo.callbacks[0](event))
+        _drained(scene)
+
     callback(SimpleNamespace(phase="start", client_id=1))
     gizmo.position = np.array([1.2, 0.0, 0.0])
     callback(SimpleNamespace(phase="update", client_id=1))

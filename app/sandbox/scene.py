@@ -8,9 +8,10 @@ gizmos' drags become loop commands through the :class:`~.gate.ClientGate`.
 
 from __future__ import annotations
 
-import threading
+import logging
 import time
 from collections.abc import Callable
+from concurrent.futures import Future, ThreadPoolExecutor
 from typing import Any
 
 import numpy as np
@@ -26,6 +27,8 @@ from .gate import ClientGate, finite_vector, near_target, rotation_from_wxyz
 from .overlay import Activity, ConstraintOverlay
 from .space import SpaceDressing
 from .viser_internals import urdf_joint_frames
+
+log = logging.getLogger(__name__)
 
 CAMERA = {"position": (1.2, -5.6, 3.0), "look_at": (1.9, 0.0, 0.3), "up": (0.0, 0.0, 1.0)}
 
@@ -135,6 +138,12 @@ def base_wxyz(q: np.ndarray) -> np.ndarray:
     return np.array([q[6], q[3], q[4], q[5]])  # pinocchio stores (x, y, z, w)
 
 
+def _log_failure(future: Future) -> None:
+    if not future.cancelled() and future.exception() is not None:
+        exc = future.exception()
+        log.error("a gizmo event failed", exc_info=(type(exc), exc, exc.__traceback__))
+
+
 class Scene:
     """Builds the scene on ``server``; :meth:`update` poses it from a snapshot."""
 
@@ -144,6 +153,8 @@ class Scene:
         self.dragging: dict[str, int | None] = {}  # gizmo key -> client id
         self.stale_drags: set[str] = set()  # gizmos dragged across a reset: ignored
         self.on_ee_edit: Callable[[], None] | None = None  # called before a driver's ee drag
+        # The gizmos' events, handled one at a time in the order they arrived (_wire).
+        self._events = ThreadPoolExecutor(max_workers=1, thread_name_prefix="gizmo-events")
         # The end-effector target's router (.ee_target.EeTarget): drags go to its move(),
         # the gizmo shows its shown() pose; None: straight to the loop, the loop's targets.
         self.ee_target: Any = None
@@ -234,15 +245,16 @@ class Scene:
             self._wire(gizmo, key, gate, loop, last_edit)
 
     def _wire(self, gizmo: Any, key: str, gate: ClientGate, loop: Any, last_edit: dict) -> None:
-        # viser runs callbacks in a thread pool: two updates' callbacks may overlap, and
-        # without this lock the earlier one could read the gizmo's pose, lose the GIL,
-        # and submit it after the later one submitted the newer pose — the drag's last
-        # pose replaced by an older one. Reading and submitting under one lock orders the
-        # submissions as the reads, so the last command is the pose the gizmo ended at.
-        submit_lock = threading.Lock()
-
+        # viser runs a plain callback in its thread pool, where the callbacks of one drag's
+        # events can run in any order (its start after its update, its end before it: a
+        # drag left in `dragging`, or an older pose submitted last). An async callback runs
+        # in viser's event loop, in the order the messages came; it only queues the event
+        # on the scene's one worker thread, which handles them in that order.
         @gizmo.on_update
-        def _(event: viser.TransformControlsEvent) -> None:
+        async def _(event: viser.TransformControlsEvent) -> None:
+            self._events.submit(handle, event).add_done_callback(_log_failure)
+
+        def handle(event: viser.TransformControlsEvent) -> None:
             phase = getattr(event, "phase", "update")
             if phase == "start":
                 self.dragging[key] = event.client_id
@@ -262,10 +274,6 @@ class Scene:
             if key in self.stale_drags:
                 return  # a drag started before a reset: its updates are stale
 
-            def send() -> None:
-                with submit_lock:
-                    submit()
-
             def submit() -> None:
                 position = finite_vector(gizmo.position, f"{key} gizmo position")
                 if key != "base":
@@ -283,11 +291,15 @@ class Scene:
                 else:
                     loop.update_targets(obstacle_center=position)
 
-            if gate.command(event, send):
+            if gate.command(event, submit):
                 if key == "ee":
                     last_edit["ee_gizmo"] = time.monotonic()
             else:
                 self.revert_gizmo(key)
+
+    def close(self) -> None:
+        """Stop handling gizmo events (the server has stopped): queued ones are dropped."""
+        self._events.shutdown(wait=True, cancel_futures=True)
 
     def revert_gizmo(self, key: str) -> None:
         """Forget what the gizmo shows: the publisher writes the loop's targets back."""

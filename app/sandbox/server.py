@@ -202,6 +202,8 @@ class Sandbox:
         if self.server is not None:
             self.server.stop()
             self.server = None
+        if self.gui is not None:
+            self.gui.scene.close()  # after the server: no gizmo event comes any more
         if self._old_switch_interval is not None:
             sys.setswitchinterval(self._old_switch_interval)
             self._old_switch_interval = None
