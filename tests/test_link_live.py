@@ -328,24 +328,28 @@ def test_browser_link_tab_and_phantom_ahead_of_the_telemetry(sandbox: Sandbox) -
                 15.0,
                 "the telemetry robot to follow",
             )
-            # The picture: at 2 s round trip, back to the start, both moving, apart.
+            # The picture: at 2 s round trip, both moving, apart: the phantom leads the
+            # telemetry robot by the round trip on a 0.29 m reach (about 2.5 s long).
             wait_for(lambda: not loop.in_flight(), 10.0, "no command in flight")
             page.get_by_text("round trip 2.00 s").first.wait_for(timeout=10_000)
-            loop.update_targets(p_world_ee=target - (0.0, -0.25, 0.15))
+            home = target - (0.0, -0.25, 0.15)  # the start
+            client = next(iter(sandbox.server.get_clients().values()))
+            middle = (home + target) / 2.0  # the camera set first: closer, on the arm
+            client.camera.look_at = middle + (-0.5, 0.0, -0.1)
+            client.camera.position = middle + (-1.2, -2.6, 1.3)
 
             poses = PoseReader(sandbox.robot)
 
             def apart() -> float:  # [m] end effector, phantom to telemetry robot
                 return poses.difference(tab.phantom.q, loop.snapshot.q).ee_position_m
 
-            client = next(iter(sandbox.server.get_clients().values()))
-            for _ in range(3):  # a phantom restart (a late loop) may meet them: shoot again
-                # 2 s apart on the 0.12 m, 12 s circle: a 0.12 m chord once both move.
+            # Both move apart for ~1.5 s of each reach (after the command's acknowledgement
+            # arrives): a picture taken too late (a loaded renderer) shows them met; then
+            # the next reach, back the other way, is shot.
+            for goal in (home, target, home):
+                wait_for(lambda: not loop.in_flight(), 10.0, "no command in flight")
+                loop.update_targets(p_world_ee=goal)
                 wait_for(lambda: apart() > 0.08 and not loop.in_flight(), 30.0, "both moving")
-                ee = loop.snapshot.result.p_world_ee  # the picture: closer, on the arm
-                client.camera.look_at = ee + (-0.5, 0.0, -0.1)
-                client.camera.position = ee + (-1.2, -2.6, 1.3)
-                time.sleep(0.5)
                 _, png = shot()
                 if apart() > 0.02:  # still apart once the picture is taken
                     break
@@ -353,7 +357,6 @@ def test_browser_link_tab_and_phantom_ahead_of_the_telemetry(sandbox: Sandbox) -
             assert apart() > 0.02, f"phantom and telemetry robot met ({apart():.3f} m)"
             SCREENSHOT.parent.mkdir(exist_ok=True)
             SCREENSHOT.write_bytes(png)
-            loop.set_motion(None)
         finally:
             loop.set_delays(down_s=DOWN)
             browser.close()
