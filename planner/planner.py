@@ -24,7 +24,7 @@ from .kernels.linalg import singular_values
 from .kinematics import compute_kinematics
 from .model import RobotModel
 from .solvers import PRIORITISED, SOLVER_NAMES, law_code
-from .step import StepOutputs, measure, plan_step
+from .step import measure, measure_and_plan_into, output_sizes, plan_step_into
 from .tables import robot_tables, settings_record, workspace
 from .types import (
     ROTATION_TOL,
@@ -114,6 +114,8 @@ class Planner:
         self._packed: tuple[PlannerSettings, int] | None = None
         self._a_max_set = np.full(robot.n, np.nan)  # per-joint overrides (NaN: default)
         self._record = self.settings_record()
+        self._nan_rows: dict[int, np.ndarray] = {}
+        self._slices: dict[int, tuple[slice, ...]] = {}
 
     def _arrays_bounded(self) -> np.ndarray:
         return np.array([i for i, j in enumerate(self.robot.joints) if j.bounded], dtype=int)
@@ -212,15 +214,19 @@ class Planner:
         s = self.settings
         record = self.settings_record()
         q = _c(q)
-        self.measure(q, targets)
         names, kinds = self.report_labels()
-        override = np.full(len(names), np.nan)
+        override = self._no_override(len(names))
         if activation_override:
+            override = override.copy()
             index = {name: i for i, name in enumerate(names)}
             for name, value in activation_override.items():
                 if name in index:
                     override[index[name]] = float(value)
-        out: StepOutputs = plan_step(
+        slices = self._output_slices(len(names))
+        buffer = np.empty(slices[-1].stop)
+        center, radius = _c(targets.obstacle_center), float(targets.obstacle_radius)
+        law_args = (
+            buffer,
             self.tables,
             self.work,
             record,
@@ -234,39 +240,74 @@ class Planner:
             override,
             float(dt),
         )
+        pending = 1
+        if not INTERPRETED:  # measure and plan in one call unless a pair needs coal
+            threshold = s.clearance_min + s.clearance_buffer + BROAD_PHASE_SLACK
+            pending, scalars = measure_and_plan_into(q, center, radius, threshold, *law_args)
+        if pending:
+            self._complete_measure(q, center, radius)
+            scalars = plan_step_into(*law_args)
+        residual, engaged, exact, out_of_reach = scalars
+        (dtheta, omega, omega_cmd, att_error, ee_error, margin, activation, p_ee, R_ee,
+         dtheta_law, p_joints) = (buffer[part] for part in slices)  # fmt: skip
         return StepResult(
-            dtheta=out.dtheta,
-            omega_base_world=out.omega_base_world,
-            omega_cmd_world=out.omega_cmd_world,
-            attitude_error=out.attitude_error,
-            attitude_residual=out.attitude_residual,
-            ee_position_error=out.ee_error[:3],
-            ee_orientation_error=out.ee_error[3:],
-            ee_out_of_reach=out.ee_out_of_reach,
-            constraints=ConstraintReport(names, kinds, out.margin, out.activation),
-            hard_stage_engaged=out.hard_stage_engaged,
-            hard_stage_attitude_exact=out.hard_stage_attitude_exact,
+            dtheta=dtheta,
+            omega_base_world=omega,
+            omega_cmd_world=omega_cmd,
+            attitude_error=att_error,
+            attitude_residual=residual,
+            ee_position_error=ee_error[:3],
+            ee_orientation_error=ee_error[3:],
+            ee_out_of_reach=out_of_reach,
+            constraints=ConstraintReport(names, kinds, margin, activation),
+            hard_stage_engaged=engaged,
+            hard_stage_attitude_exact=exact,
             solver=s.solver,
-            p_world_ee=out.p_world_ee,
-            R_world_ee=out.R_world_ee,
-            p_world_joints=self._arrays["p_w"][2:].copy(),
-            dtheta_law=out.dtheta_law,
+            p_world_ee=p_ee,
+            R_world_ee=R_ee.reshape(3, 3),
+            p_world_joints=p_joints.reshape(-1, 3),
+            dtheta_law=dtheta_law,
         )
+
+    def _no_override(self, rows: int) -> np.ndarray:
+        """(rows,) NaN: no activation forced (one array per length, which the step only
+        reads; not flagged read-only, which would compile the kernels a second time)."""
+        array = self._nan_rows.get(rows)
+        if array is None:
+            array = self._nan_rows[rows] = np.full(rows, np.nan)
+        return array
+
+    def _output_slices(self, rows: int) -> tuple[slice, ...]:
+        """Where each of :data:`.step.OUTPUT_FIELDS` lies in a step's buffer."""
+        slices = self._slices.get(rows)
+        if slices is None:
+            ends = np.cumsum(output_sizes(self.robot.n, rows)).tolist()
+            slices = self._slices[rows] = tuple(map(slice, [0, *ends[:-1]], ends))
+        return slices
 
     def measure(self, q: np.ndarray, targets: Targets) -> None:
         """Fill the workspace from ``q``: compiled, with coal for the pairs it flags (or,
         interpreted, everything from pinocchio and coal)."""
-        s, a = self.settings, self._arrays
+        s = self.settings
         center, radius = _c(targets.obstacle_center), float(targets.obstacle_radius)
+        q = _c(q)
+        count = 1
+        if not INTERPRETED:
+            threshold = s.clearance_min + s.clearance_buffer + BROAD_PHASE_SLACK
+            on = s.clearance_enabled
+            count = measure(self.tables, self.work, q, center, radius, threshold, on)
+        if count:
+            self._complete_measure(q, center, radius)
+
+    def _complete_measure(self, q: np.ndarray, center: np.ndarray, radius: float) -> None:
+        """The pair distances compiled measuring left to coal or, interpreted, everything."""
         if INTERPRETED:
             self._measure_with_pinocchio(q, center, radius)
             return
-        threshold = s.clearance_min + s.clearance_buffer + BROAD_PHASE_SLACK
-        count = measure(self.tables, self.work, q, center, radius, threshold, s.clearance_enabled)
-        if count:
-            pin.forwardKinematics(self.robot.model, self._data, q)
-            flagged = np.flatnonzero(a["needs_exact"])
-            self.pairs.exact(self._data, center, radius, a["distance"], a["witness"], flagged)
+        a = self._arrays
+        pin.forwardKinematics(self.robot.model, self._data, q)
+        flagged = np.flatnonzero(a["needs_exact"])
+        self.pairs.exact(self._data, center, radius, a["distance"], a["witness"], flagged)
 
     def _measure_with_pinocchio(self, q: np.ndarray, center: np.ndarray, radius: float) -> None:
         model, data, a = self.robot.model, self._data, self._arrays

@@ -189,3 +189,80 @@ def plan_step(
         finite,
         dtheta_law,
     )
+
+
+OUTPUT_FIELDS = (
+    "dtheta", "omega_base_world", "omega_cmd_world", "attitude_error", "ee_error",
+    "margin", "activation", "p_world_ee", "R_world_ee", "dtheta_law", "p_world_joints",
+)  # fmt: skip
+"""The arrays :func:`plan_step_into` writes, in its buffer's order."""
+
+
+def output_sizes(n: int, rows: int) -> tuple[int, ...]:
+    """Lengths of :data:`OUTPUT_FIELDS` in the buffer, for ``n`` joints and ``rows``
+    reported constraint rows (``p_world_joints``: the arm's joint origins, ``(n, 3)``)."""
+    return (n, 3, 3, 3, 6, rows, rows, 3, 9, n, 3 * n)
+
+
+@kernel
+def _put(buffer, at, values) -> int:
+    for i in range(values.shape[0]):
+        buffer[at + i] = values[i]
+    return at + values.shape[0]
+
+
+@kernel
+def plan_step_into(
+    buffer, t, w, settings, p_target, R_target_ee, R_target_base, omega_ref, v_ref,
+    theta_ref, dtheta_ref, override, dt,
+):  # fmt: skip
+    """:func:`plan_step`, its arrays written into ``buffer`` (:data:`OUTPUT_FIELDS`,
+    :func:`output_sizes`), its scalars returned: ``(attitude_residual,
+    hard_stage_engaged, hard_stage_attitude_exact, ee_out_of_reach)``.
+
+    For calls from Python: turning :class:`StepOutputs`' eleven fresh arrays into numpy
+    objects cost about as much as the law itself (13–16 µs of a 35 µs call measured on
+    the bench scene); one buffer the caller slices costs one allocation.
+    """
+    out = plan_step(
+        t, w, settings, p_target, R_target_ee, R_target_base, omega_ref, v_ref, theta_ref,
+        dtheta_ref, override, dt,
+    )  # fmt: skip
+    at = _put(buffer, 0, out.dtheta)
+    at = _put(buffer, at, out.omega_base_world)
+    at = _put(buffer, at, out.omega_cmd_world)
+    at = _put(buffer, at, out.attitude_error)
+    at = _put(buffer, at, out.ee_error)
+    at = _put(buffer, at, out.margin)
+    at = _put(buffer, at, out.activation)
+    at = _put(buffer, at, out.p_world_ee)
+    for i in range(3):
+        at = _put(buffer, at, out.R_world_ee[i])
+    at = _put(buffer, at, out.dtheta_law)
+    for j in range(2, w.p_w.shape[0]):
+        at = _put(buffer, at, w.p_w[j])
+    return (
+        out.attitude_residual, out.hard_stage_engaged, out.hard_stage_attitude_exact,
+        out.ee_out_of_reach,
+    )  # fmt: skip
+
+
+@kernel
+def measure_and_plan_into(
+    q, obstacle_center, obstacle_radius, threshold, buffer, t, w, settings, p_target,
+    R_target_ee, R_target_base, omega_ref, v_ref, theta_ref, dtheta_ref, override, dt,
+):  # fmt: skip
+    """:func:`measure` then :func:`plan_step_into`, one call from Python instead of two.
+
+    Returns ``(pairs, scalars)``: ``pairs`` > 0 when that many pair distances need coal
+    (nothing planned yet: the caller completes them and calls :func:`plan_step_into`),
+    else 0 with :func:`plan_step_into`'s scalars.
+    """
+    s = settings[0]
+    pairs = measure(t, w, q, obstacle_center, obstacle_radius, threshold, s.clearance_enabled)
+    if pairs > 0:
+        return pairs, (math.nan, False, False, False)
+    return 0, plan_step_into(
+        buffer, t, w, settings, p_target, R_target_ee, R_target_base, omega_ref, v_ref,
+        theta_ref, dtheta_ref, override, dt,
+    )  # fmt: skip

@@ -1,0 +1,102 @@
+"""The step's entry points from Python (planner/step.py): ``Planner.step`` reads its
+arrays out of one buffer that :func:`plan_step_into` fills, measuring and planning in
+one call (:func:`measure_and_plan_into`) unless a pair needs coal. Both must give
+exactly what :func:`plan_step` returns: the same compiled law, so equality is bitwise."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from conftest import random_q
+
+from space_teleop.planner import step as step_module
+from space_teleop.planner.kernels import INTERPRETED
+from space_teleop.planner.planner import SOLVER_NAMES, Planner
+from space_teleop.planner.step import OUTPUT_FIELDS, output_sizes
+from space_teleop.planner.types import PlannerSettings
+
+pytestmark = pytest.mark.skipif(INTERPRETED, reason="the compiled entry points only")
+
+
+def _direct(planner: Planner, q: np.ndarray, targets, dt: float) -> step_module.StepOutputs:
+    """:func:`plan_step` called as the kernels call it, after ``Planner.measure``."""
+    planner.measure(q, targets)
+    c = np.ascontiguousarray
+    rows = len(planner.report_labels()[0])
+    return step_module.plan_step(
+        planner.tables, planner.work, planner.settings_record(), c(targets.p_world_ee),
+        c(targets.R_world_ee), c(targets.R_world_base), c(targets.omega_ref_world),
+        c(targets.v_ref_world_ee), c(targets.theta_ref), c(targets.dtheta_ref),
+        np.full(rows, np.nan), dt,
+    )  # fmt: skip
+
+
+def _scene(planner: Planner, robot, rng: np.random.Generator):
+    """A random state with the obstacle at the end effector and a target 10 cm off, so
+    that clearance, joint-limit and speed rows take part."""
+    q = random_q(robot, rng)
+    targets = planner.default_targets(q)
+    targets.obstacle_center = targets.p_world_ee + rng.normal(scale=0.1, size=3)
+    targets.p_world_ee = targets.p_world_ee + rng.normal(scale=0.1, size=3)
+    return q, targets
+
+
+@pytest.mark.parametrize("use_gjk", [True, False], ids=["compiled-distances", "coal-pairs"])
+@pytest.mark.parametrize("solver", SOLVER_NAMES)
+def test_step_equals_plan_step_bitwise(robot, solver, use_gjk):
+    """Every array and flag of ``Planner.step`` equals :func:`plan_step`'s, bit for bit,
+    from the same state and previous command (fresh planners: the distances' warm
+    starts carry history); without the compiled distances
+    (``use_gjk=False``) pairs go to coal first, the second path of the step."""
+    rng = np.random.default_rng(7)
+    pending = 0
+    for _ in range(4):
+        wide = PlannerSettings(solver=solver, clearance_buffer=0.6)  # more pairs near
+        planner, reference = (Planner(robot, wide, use_gjk=use_gjk) for _ in range(2))  # fresh:
+        q, targets = _scene(planner, robot, rng)  # fresh: no warm start (GJK's, coal's) differs
+        previous = rng.normal(scale=0.2, size=robot.n)
+        planner.dtheta_prev[:] = previous
+        reference.dtheta_prev[:] = previous
+        result = planner.step(q, targets, 1e-3)
+        ref = _direct(reference, q, targets, 1e-3)
+        pending += int(planner.arrays["needs_exact"].any())
+        for mine, theirs in [
+            (result.dtheta, ref.dtheta),
+            (result.dtheta_law, ref.dtheta_law),
+            (result.omega_base_world, ref.omega_base_world),
+            (result.omega_cmd_world, ref.omega_cmd_world),
+            (result.attitude_error, ref.attitude_error),
+            (np.concatenate((result.ee_position_error, result.ee_orientation_error)), ref.ee_error),
+            (result.constraints.margin, ref.margin),
+            (result.constraints.activation, ref.activation),
+            (result.p_world_ee, ref.p_world_ee),
+            (result.R_world_ee, ref.R_world_ee),
+            (result.p_world_joints, planner.arrays["p_w"][2:]),
+        ]:
+            assert mine.shape == theirs.shape
+            np.testing.assert_array_equal(mine, theirs)
+        assert result.attitude_residual == ref.attitude_residual
+        assert result.hard_stage_engaged == ref.hard_stage_engaged
+        assert result.hard_stage_attitude_exact == ref.hard_stage_attitude_exact
+        assert result.ee_out_of_reach == ref.ee_out_of_reach
+        assert len(result.constraints.names) == ref.margin.shape[0]
+    if not use_gjk:  # the coal path was taken
+        assert pending > 0
+
+
+def test_results_of_two_steps_do_not_share_memory(space_robot):
+    """Each step's arrays are views of its own buffer: a later step changes none."""
+    planner = Planner(space_robot)
+    q = space_robot.q_home()
+    targets = planner.default_targets(q)
+    targets.p_world_ee = targets.p_world_ee + 0.1
+    first = planner.step(q, targets, 1e-3)
+    kept = first.dtheta.copy()
+    second = planner.step(q, targets, 1e-3)
+    assert not np.shares_memory(first.dtheta, second.dtheta)
+    np.testing.assert_array_equal(first.dtheta, kept)
+
+
+def test_buffer_layout_names_every_output():
+    assert len(OUTPUT_FIELDS) == len(output_sizes(7, 4))
+    assert sum(output_sizes(7, 4)) == 5 * 7 + 27 + 2 * 4
