@@ -1,9 +1,9 @@
 """Compile (or load) the planner's kernels before the first step, telling the user if slow.
 
 Numba compiles the kernels on first use and caches them on disk; after a fresh
-install that takes about half a minute once. Commands call :func:`prepare_kernels`
-after validating their inputs, so a bad argument is reported at once and a real-time
-loop never stalls on its first step.
+install that takes about 90 s once (2-vCPU machine). Commands call
+:func:`prepare_kernels` after validating their inputs, so a bad argument is reported at
+once and a real-time loop never stalls on its first step.
 """
 
 from __future__ import annotations
@@ -33,7 +33,7 @@ def prepare_kernels() -> None:
         told.set()
         print(
             "space-teleop: compiling the planner's kernels "
-            "(first run after install only, about 30 s; longer on a busy machine)…",
+            "(first run after install only, about 90 s; longer on a busy machine)…",
             file=sys.stderr,
             flush=True,
         )

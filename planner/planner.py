@@ -24,7 +24,7 @@ from .kernels.linalg import singular_values
 from .kinematics import compute_kinematics
 from .model import RobotModel
 from .solvers import PRIORITISED, SOLVER_NAMES, law_code
-from .step import measure, measure_and_plan_into, output_sizes, plan_step_into
+from .step import measure, measure_and_plan_into, output_sizes
 from .tables import robot_tables, settings_record, workspace
 from .types import (
     ROTATION_TOL,
@@ -225,7 +225,12 @@ class Planner:
         slices = self._output_slices(len(names))
         buffer = np.empty(slices[-1].stop)
         center, radius = _c(targets.obstacle_center), float(targets.obstacle_radius)
-        law_args = (
+        threshold = s.clearance_min + s.clearance_buffer + BROAD_PHASE_SLACK
+        args = (
+            q,
+            center,
+            radius,
+            threshold,
             buffer,
             self.tables,
             self.work,
@@ -240,13 +245,11 @@ class Planner:
             override,
             float(dt),
         )
-        pending = 1
-        if not INTERPRETED:  # measure and plan in one call unless a pair needs coal
-            threshold = s.clearance_min + s.clearance_buffer + BROAD_PHASE_SLACK
-            pending, scalars = measure_and_plan_into(q, center, radius, threshold, *law_args)
+        # one compiled call measures and plans, unless pairs need coal (or interpreted)
+        pending, scalars = (1, None) if INTERPRETED else measure_and_plan_into(False, *args)
         if pending:
             self._complete_measure(q, center, radius)
-            scalars = plan_step_into(*law_args)
+            pending, scalars = measure_and_plan_into(True, *args)
         residual, engaged, exact, out_of_reach = scalars
         (dtheta, omega, omega_cmd, att_error, ee_error, margin, activation, p_ee, R_ee,
          dtheta_law, p_joints) = (buffer[part] for part in slices)  # fmt: skip

@@ -29,7 +29,7 @@ from .constraints.rows import (
     speed_rows,
     stack,
 )
-from .kernels import kernel
+from .kernels import inline_kernel, kernel
 from .kernels.distance import clearance_distances
 from .kernels.dynamics import centroidal_map_into
 from .kernels.linalg import matmul, matvec
@@ -71,7 +71,7 @@ def measure(t, w, q, obstacle_center, obstacle_radius, threshold, clearance_on) 
     )  # fmt: skip
 
 
-@kernel
+@inline_kernel
 def plan_step(
     t, w, settings, p_target, R_target_ee, R_target_base, omega_ref, v_ref, theta_ref,
     dtheta_ref, override, dt,
@@ -195,7 +195,7 @@ OUTPUT_FIELDS = (
     "dtheta", "omega_base_world", "omega_cmd_world", "attitude_error", "ee_error",
     "margin", "activation", "p_world_ee", "R_world_ee", "dtheta_law", "p_world_joints",
 )  # fmt: skip
-"""The arrays :func:`plan_step_into` writes, in its buffer's order."""
+"""The arrays :func:`measure_and_plan_into` writes, in its buffer's order."""
 
 
 def output_sizes(n: int, rows: int) -> tuple[int, ...]:
@@ -212,18 +212,29 @@ def _put(buffer, at, values) -> int:
 
 
 @kernel
-def plan_step_into(
-    buffer, t, w, settings, p_target, R_target_ee, R_target_base, omega_ref, v_ref,
-    theta_ref, dtheta_ref, override, dt,
+def measure_and_plan_into(
+    measured, q, obstacle_center, obstacle_radius, threshold, buffer, t, w, settings,
+    p_target, R_target_ee, R_target_base, omega_ref, v_ref, theta_ref, dtheta_ref, override,
+    dt,
 ):  # fmt: skip
-    """:func:`plan_step`, its arrays written into ``buffer`` (:data:`OUTPUT_FIELDS`,
-    :func:`output_sizes`), its scalars returned: ``(attitude_residual,
-    hard_stage_engaged, hard_stage_attitude_exact, ee_out_of_reach)``.
+    """:func:`measure` (unless ``measured``) then :func:`plan_step`, its arrays written into
+    ``buffer`` (:data:`OUTPUT_FIELDS`, :func:`output_sizes`): the step's one call from
+    Python.
 
-    For calls from Python: turning :class:`StepOutputs`' eleven fresh arrays into numpy
-    objects cost about as much as the law itself (13–16 µs of a 35 µs call measured on
-    the bench scene); one buffer the caller slices costs one allocation.
+    Returns ``(pairs, (attitude_residual, hard_stage_engaged, hard_stage_attitude_exact,
+    ee_out_of_reach))``. ``pairs`` > 0: that many pair distances need coal and nothing
+    was planned; the caller completes them and calls again with ``measured`` set.
+
+    Why a buffer: turning :class:`StepOutputs`' eleven fresh arrays into numpy objects
+    cost about as much as the law (13–16 µs of a 35 µs call on the bench scene). Why one
+    entry point: each compiled caller of :func:`plan_step` links and re-optimises the
+    whole law, which adds to the first compile.
     """
+    s = settings[0]
+    if not measured:
+        pairs = measure(t, w, q, obstacle_center, obstacle_radius, threshold, s.clearance_enabled)
+        if pairs > 0:
+            return pairs, (math.nan, False, False, False)
     out = plan_step(
         t, w, settings, p_target, R_target_ee, R_target_base, omega_ref, v_ref, theta_ref,
         dtheta_ref, override, dt,
@@ -241,28 +252,8 @@ def plan_step_into(
     at = _put(buffer, at, out.dtheta_law)
     for j in range(2, w.p_w.shape[0]):
         at = _put(buffer, at, w.p_w[j])
-    return (
+    scalars = (
         out.attitude_residual, out.hard_stage_engaged, out.hard_stage_attitude_exact,
         out.ee_out_of_reach,
     )  # fmt: skip
-
-
-@kernel
-def measure_and_plan_into(
-    q, obstacle_center, obstacle_radius, threshold, buffer, t, w, settings, p_target,
-    R_target_ee, R_target_base, omega_ref, v_ref, theta_ref, dtheta_ref, override, dt,
-):  # fmt: skip
-    """:func:`measure` then :func:`plan_step_into`, one call from Python instead of two.
-
-    Returns ``(pairs, scalars)``: ``pairs`` > 0 when that many pair distances need coal
-    (nothing planned yet: the caller completes them and calls :func:`plan_step_into`),
-    else 0 with :func:`plan_step_into`'s scalars.
-    """
-    s = settings[0]
-    pairs = measure(t, w, q, obstacle_center, obstacle_radius, threshold, s.clearance_enabled)
-    if pairs > 0:
-        return pairs, (math.nan, False, False, False)
-    return 0, plan_step_into(
-        buffer, t, w, settings, p_target, R_target_ee, R_target_base, omega_ref, v_ref,
-        theta_ref, dtheta_ref, override, dt,
-    )  # fmt: skip
+    return 0, scalars

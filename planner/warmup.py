@@ -19,7 +19,7 @@ def warm_up() -> float:
     One step of the default robot with every constraint kind near its limit, one
     batch step and one simulator step exercise every kernel; the compiled code serves
     any robot (the types do not depend on it). The first run after installing takes
-    about half a minute, later ones a fraction of a second.
+    about 90 s on a 2-vCPU machine, later ones a fraction of a second.
     """
     t0 = time.perf_counter()
     robot = default_robot()

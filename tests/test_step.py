@@ -1,7 +1,7 @@
-"""The step's entry points from Python (planner/step.py): ``Planner.step`` reads its
-arrays out of one buffer that :func:`plan_step_into` fills, measuring and planning in
-one call (:func:`measure_and_plan_into`) unless a pair needs coal. Both must give
-exactly what :func:`plan_step` returns: the same compiled law, so equality is bitwise."""
+"""The step's entry point from Python (planner/step.py): ``Planner.step`` reads its
+arrays out of one buffer that :func:`measure_and_plan_into` fills, measuring and
+planning in one call, or in two when a pair needs coal. Both paths must give exactly
+what :func:`plan_step` returns: the same compiled law, so equality is bitwise."""
 
 from __future__ import annotations
 

@@ -12,7 +12,7 @@ Two ways to run the same code:
 
 - compiled (the default): numba compiles each kernel on first use and caches it on
   disk (:func:`planner.cache.kernel_cache_dir`, keyed on the planner's source); the
-  first run after installing takes about half a minute, later runs load the cache in
+  first run after installing takes about 90 s (2 vCPU), later runs load the cache in
   a fraction of a second;
 - interpreted (``NUMBA_DISABLE_JIT=1`` in the environment before the first import):
   every kernel is plain Python on numpy, the linear algebra goes to LAPACK, and
@@ -37,3 +37,9 @@ kernel = njit(cache=True, error_model="numpy", nogil=True)
 """The decorator of every kernel: cached on disk, IEEE division (a zero divisor gives
 inf/NaN, which the callers check), GIL released. Under ``NUMBA_DISABLE_JIT`` it
 returns the Python function unchanged."""
+
+inline_kernel = njit(cache=True, error_model="numpy", nogil=True, inline="always")
+""":data:`kernel`, inlined into each compiled caller (numba IR): for a function with
+few callers whose body is large, so that it is not compiled a further time on its own
+and re-optimised inside every caller (each compiled call site links its callee's whole
+code and optimises it again)."""
