@@ -10,6 +10,9 @@ orchestrator over the concept modules:
 4. the selected law (:mod:`.solvers`), then the joint-speed rows measured on its
    solution and a re-solve if any is active;
 5. the hard stage (:mod:`.hard_stage`).
+
+:func:`measure_and_plan_into` is ``Planner.step``'s one compiled call (both, the
+arrays written into a buffer); :func:`.batch.run_steps` calls the two in its loop.
 """
 
 from __future__ import annotations
@@ -227,8 +230,9 @@ def measure_and_plan_into(
 
     Why a buffer: turning :class:`StepOutputs`' eleven fresh arrays into numpy objects
     cost about as much as the law (13–16 µs of a 35 µs call on the bench scene). Why one
-    entry point: each compiled caller of :func:`plan_step` links and re-optimises the
-    whole law, which adds to the first compile.
+    entry point: each compiled caller of a kernel re-optimises its callee's code, so every
+    caller of the law adds to the first compile (and :func:`plan_step` is inlined, see
+    :data:`.kernels.inline_kernel`).
     """
     s = settings[0]
     if not measured:
