@@ -15,7 +15,7 @@ import numpy as np
 
 from .kernels import kernel
 from .kernels.dynamics import centroidal_map_into, momentum_residual, rkmk4_step_from, workspace
-from .planner import BROAD_PHASE_SLACK, Planner
+from .planner import Planner
 from .step import measure, plan_step
 
 
@@ -110,8 +110,7 @@ def run_chunk(
     step needs coal: run it with :meth:`Planner.step`, then call again). ``theta_ref``,
     ``dtheta_ref``: a posture reference per step (None: none).
     """
-    s = planner.settings
-    threshold = s.clearance_min + s.clearance_buffer + BROAD_PHASE_SLACK
+    threshold = planner.broad_phase_threshold()
     override = np.full(len(planner.report_labels()[0]), np.nan)
     c = np.ascontiguousarray
     rows = p_target.shape[0]

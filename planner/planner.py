@@ -114,8 +114,7 @@ class Planner:
         self._packed: tuple[PlannerSettings, int] | None = None
         self._a_max_set = np.full(robot.n, np.nan)  # per-joint overrides (NaN: default)
         self._record = self.settings_record()
-        self._nan_rows: dict[int, np.ndarray] = {}
-        self._slices: dict[int, tuple[slice, ...]] = {}
+        self._layouts: dict[int, tuple[np.ndarray, tuple[slice, ...]]] = {}
 
     def _arrays_bounded(self) -> np.ndarray:
         return np.array([i for i, j in enumerate(self.robot.joints) if j.bounded], dtype=int)
@@ -215,22 +214,20 @@ class Planner:
         record = self.settings_record()
         q = _c(q)
         names, kinds = self.report_labels()
-        override = self._no_override(len(names))
+        override, slices = self._layout(len(names))
         if activation_override:
             override = override.copy()
             index = {name: i for i, name in enumerate(names)}
             for name, value in activation_override.items():
                 if name in index:
                     override[index[name]] = float(value)
-        slices = self._output_slices(len(names))
         buffer = np.empty(slices[-1].stop)
         center, radius = _c(targets.obstacle_center), float(targets.obstacle_radius)
-        threshold = s.clearance_min + s.clearance_buffer + BROAD_PHASE_SLACK
         args = (
             q,
             center,
             radius,
-            threshold,
+            self.broad_phase_threshold(),
             buffer,
             self.tables,
             self.work,
@@ -249,7 +246,7 @@ class Planner:
         pending, scalars = (1, None) if INTERPRETED else measure_and_plan_into(False, *args)
         if pending:
             self._complete_measure(q, center, radius)
-            pending, scalars = measure_and_plan_into(True, *args)
+            _, scalars = measure_and_plan_into(True, *args)
         residual, engaged, exact, out_of_reach = scalars
         (dtheta, omega, omega_cmd, att_error, ee_error, margin, activation, p_ee, R_ee,
          dtheta_law, p_joints) = (buffer[part] for part in slices)  # fmt: skip
@@ -272,21 +269,22 @@ class Planner:
             dtheta_law=dtheta_law,
         )
 
-    def _no_override(self, rows: int) -> np.ndarray:
-        """(rows,) NaN: no activation forced (one array per length, which the step only
-        reads; not flagged read-only, which would compile the kernels a second time)."""
-        array = self._nan_rows.get(rows)
-        if array is None:
-            array = self._nan_rows[rows] = np.full(rows, np.nan)
-        return array
-
-    def _output_slices(self, rows: int) -> tuple[slice, ...]:
-        """Where each of :data:`.step.OUTPUT_FIELDS` lies in a step's buffer."""
-        slices = self._slices.get(rows)
-        if slices is None:
+    def _layout(self, rows: int) -> tuple[np.ndarray, tuple[slice, ...]]:
+        """For ``rows`` reported constraint rows: the no-override row (NaN: no activation
+        forced; the step only reads it, and it is not flagged read-only, which would
+        compile the kernels a second time) and where each of
+        :data:`.step.OUTPUT_FIELDS` lies in a step's buffer. Made once per length."""
+        layout = self._layouts.get(rows)
+        if layout is None:
             ends = np.cumsum(output_sizes(self.robot.n, rows)).tolist()
-            slices = self._slices[rows] = tuple(map(slice, [0, *ends[:-1]], ends))
-        return slices
+            slices = tuple(map(slice, [0, *ends[:-1]], ends))
+            layout = self._layouts[rows] = (np.full(rows, np.nan), slices)
+        return layout
+
+    def broad_phase_threshold(self) -> float:
+        """[m] Pairs nearer than this get an exact distance: a clearance row may act."""
+        s = self.settings
+        return s.clearance_min + s.clearance_buffer + BROAD_PHASE_SLACK
 
     def measure(self, q: np.ndarray, targets: Targets) -> None:
         """Fill the workspace from ``q``: compiled, with coal for the pairs it flags (or,
@@ -296,8 +294,7 @@ class Planner:
         q = _c(q)
         count = 1
         if not INTERPRETED:
-            threshold = s.clearance_min + s.clearance_buffer + BROAD_PHASE_SLACK
-            on = s.clearance_enabled
+            threshold, on = self.broad_phase_threshold(), s.clearance_enabled
             count = measure(self.tables, self.work, q, center, radius, threshold, on)
         if count:
             self._complete_measure(q, center, radius)

@@ -15,8 +15,6 @@ from space_teleop.planner.planner import SOLVER_NAMES, Planner
 from space_teleop.planner.step import OUTPUT_FIELDS, output_sizes
 from space_teleop.planner.types import PlannerSettings
 
-pytestmark = pytest.mark.skipif(INTERPRETED, reason="the compiled entry points only")
-
 
 def _direct(planner: Planner, q: np.ndarray, targets, dt: float) -> step_module.StepOutputs:
     """:func:`plan_step` called as the kernels call it, after ``Planner.measure``."""
@@ -80,7 +78,7 @@ def test_step_equals_plan_step_bitwise(robot, solver, use_gjk):
         assert result.hard_stage_attitude_exact == ref.hard_stage_attitude_exact
         assert result.ee_out_of_reach == ref.ee_out_of_reach
         assert len(result.constraints.names) == ref.margin.shape[0]
-    if not use_gjk:  # the coal path was taken
+    if not use_gjk and not INTERPRETED:  # compiled measuring handed pairs to coal
         assert pending > 0
 
 

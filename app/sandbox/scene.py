@@ -309,8 +309,8 @@ class Scene:
     def interrupt_drags(self, keys: tuple[str, ...] | None = None) -> None:
         """Ignore a drag in progress (of the gizmos ``keys``, None: all) until it ends:
         after a reset it started from the old targets; after leaving supervisory mode
-        ("ee") it edited a pending target that was discarded, and its end — which
-        viser's thread pool may run after the untick — must not move the robot."""
+        ("ee") it edited a pending target that was discarded, and its end, which comes
+        after the untick, must not move the robot."""
         dragged = [key for key in self.dragging if keys is None or key in keys]
         self.stale_drags.update(dragged)
         for key in dragged:
