@@ -30,6 +30,10 @@ def test_sweep_writes_every_episode_and_a_table(tmp_path: Path):
     assert summary["hybrid"]["share_within_5mm"] == share
     table = (out / "sweep.md").read_text()
     assert "| `hybrid` |" in table and "| `chiaverini` |" in table
+    # the header is the command that made the table (not where it was written, nor how)
+    made_by = ("`space-teleop sweep --count 3 --seed 4 --radius 0.15 --move 1 --hold 0.5 "
+               "--solvers hybrid,chiaverini` on space_robot.urdf")  # fmt: skip
+    assert table.startswith(made_by)
 
 
 def test_ray_runs_the_same_episodes(tmp_path: Path):
@@ -54,6 +58,21 @@ def test_sweep_on_another_robot(tmp_path: Path):
     assert main([*TINY, *robot, "--workers", "1", "--out", str(out)]) == 0
     assert len(_episodes(out)) == 6
     assert "six_dof.urdf" in (out / "sweep.json").read_text()
+    assert "--robot " in (table := (out / "sweep.md").read_text()) and "--ee-frame tool" in table
+
+
+def test_header_names_the_mode_and_the_ceiling():
+    """A planned-mode or ceiling table says so in its first line (they differ from the
+    law's table for the same seed)."""
+    import argparse
+
+    from space_teleop.app.headless.sweep import add_arguments, command_line
+
+    parser = argparse.ArgumentParser()
+    add_arguments(parser)
+    line = command_line(parser.parse_args(["--out", "x", "--seed", "17", "--mode", "planned",
+                                           "--ceiling", "--workers", "2"]))  # fmt: skip
+    assert line == "space-teleop sweep --count 100 --seed 17 --mode planned --ceiling"
 
 
 def test_bad_solver_is_a_clear_error(tmp_path: Path, capsys):

@@ -28,7 +28,7 @@ from space_teleop.planner.reach.targets import ReachTarget, sample_targets
 from space_teleop.planner.solvers import PRIORITISED, SOLVER_NAMES, law_code
 
 from ..errors import AppError
-from ..options import add_rate_option, add_robot_options, load_robot
+from ..options import add_rate_option, add_robot_options, load_robot, robot_options_text
 from .output import Progress, commit, prepare_out
 
 DEFAULT_SOLVERS = ("hybrid", "rns-strict", "chiaverini", "hybrid-uncompensated", "extended-ls")
@@ -68,6 +68,30 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--ray", metavar="ADDRESS", help="run episodes on a Ray cluster")
     add_rate_option(parser)
     add_robot_options(parser)
+
+
+SHAPING_OPTIONS = ("radius", "min_radius", "move", "hold", "solvers", "unfiltered", "mode",
+                   "ceiling", "rate")  # fmt: skip
+"""The sweep's options, besides count, seed and the robot, that change its results."""
+
+
+def command_line(args: argparse.Namespace) -> str:
+    """``space-teleop sweep`` with the count, the seed and every option that shaped the
+    results and differs from its default, robot options included (a table says what
+    made it)."""
+    parser = argparse.ArgumentParser()
+    add_arguments(parser)
+    defaults = vars(parser.parse_args(["--out", "-"]))
+    words = ["space-teleop sweep", f"--count {args.count}", f"--seed {args.seed}"]
+    for key in SHAPING_OPTIONS:
+        value = getattr(args, key, defaults[key])
+        if value == defaults[key]:
+            continue
+        flag = "--" + key.replace("_", "-")
+        words.append(flag if value is True else f"{flag} {value:g}" if isinstance(value, float)
+                     else f"{flag} {value}")  # fmt: skip
+    robot = robot_options_text(args)
+    return " ".join(words + ([robot] if robot else []))
 
 
 class Episode(NamedTuple):
@@ -336,7 +360,7 @@ def run(args: argparse.Namespace) -> int:
     wall = time.perf_counter() - t0
     kind = "unfiltered" if args.unfiltered else "attitude-reachable"
     header = (
-        f"`space-teleop sweep --count {args.count} --seed {args.seed}` on "
+        f"`{command_line(args)}` on "
         f"{Path(robot.urdf_path).name}: {kind} targets {args.min_radius}–{args.radius} m "
         f"(median {np.median([t.distance for t in targets]):.2f} m), {args.move:g} s line "
         f"+ {args.hold:g} s hold at {args.rate:g} Hz; wall {wall:.0f} s"
