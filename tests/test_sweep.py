@@ -61,6 +61,31 @@ def test_sweep_on_another_robot(tmp_path: Path):
     assert "--robot " in (table := (out / "sweep.md").read_text()) and "--ee-frame tool" in table
 
 
+def test_ceiling_searches_the_unreached_targets_with_the_budget_given(tmp_path: Path):
+    """``--ceiling``: every target no prioritised solver reached is searched, with at most
+    ``--ceiling-candidates`` reconfigurations each (stopping at the first success), and
+    the ceiling counts both kinds of success."""
+    out = tmp_path / "ceil"
+    args = [*TINY, "--move", "0.3", "--ceiling", "--ceiling-candidates", "2"]
+    assert main([*args, "--workers", "1", "--out", str(out)]) == 0
+    data = json.loads((out / "sweep.json").read_text())
+    ceiling = data["ceiling"]
+    by_law = {r["target"] for r in data["episodes"]
+              if r["solver"] == "hybrid" and r["end_error"] < 5e-3}  # fmt: skip
+    assert set(ceiling["by_solvers"]) == by_law
+    searched = [r["target"] for r in ceiling["episodes"]]
+    assert searched  # a 0.3 s move leaves targets to search (all three, at this seed)
+    assert sorted(searched) == sorted(set(range(3)) - by_law)
+    assert ceiling["searched"] == len(searched)
+    assert all(1 <= r["candidates_tried"] <= 3 for r in ceiling["episodes"])  # law + 2
+    found = {r["target"] for r in ceiling["episodes"] if r["end_error"] < 5e-3}
+    assert set(ceiling["by_planner"]) == found
+    assert ceiling["share"] == (len(by_law) + len(found)) / 3
+    table = (out / "sweep.md").read_text()
+    assert "--ceiling --ceiling-candidates 2" in table.splitlines()[0]
+    assert "with 2 reconfigurations on the others" in table
+
+
 def test_header_names_the_mode_and_the_ceiling():
     """A planned-mode or ceiling table says so in its first line (they differ from the
     law's table for the same seed)."""

@@ -33,6 +33,8 @@ from .output import Progress, commit, prepare_out
 
 DEFAULT_SOLVERS = ("hybrid", "rns-strict", "chiaverini", "hybrid-uncompensated", "extended-ls")
 BANDS = ((0.0, 0.2), (0.2, 0.3), (0.3, 0.4), (0.4, np.inf))  # [m] shares by distance
+PLANNED_CANDIDATES = 8  # reconfigurations tried per target in planned mode
+CEILING_CANDIDATES = 24  # ... for the ceiling (a generous budget)
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -64,6 +66,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="also search, with a generous budget, for a path to every target no solver "
         "reached: the share of targets reachable at all with the attitude held",
     )
+    parser.add_argument(
+        "--ceiling-candidates",
+        type=int,
+        default=CEILING_CANDIDATES,
+        metavar="N",
+        help=f"reconfigured reaches the ceiling tries per target (default {CEILING_CANDIDATES}; "
+        "the first N of a larger budget are the same draws)",
+    )
     parser.add_argument("--workers", type=int, default=0, help="processes (0: all cores)")
     parser.add_argument("--ray", metavar="ADDRESS", help="run episodes on a Ray cluster")
     add_rate_option(parser)
@@ -71,7 +81,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 SHAPING_OPTIONS = ("radius", "min_radius", "move", "hold", "solvers", "unfiltered", "mode",
-                   "ceiling", "rate")  # fmt: skip
+                   "ceiling", "ceiling_candidates", "rate")  # fmt: skip
 """The sweep's options, besides count, seed and the robot, that change its results."""
 
 
@@ -105,10 +115,8 @@ class Episode(NamedTuple):
     hold: float
     rate: float
     mode: str = "local"  # "local" | "planned" | "ceiling"
+    candidates: int = 0  # reconfigurations to try (0: the mode's default)
 
-
-PLANNED_CANDIDATES = 8  # reconfigurations tried per target in planned mode
-CEILING_CANDIDATES = 24  # ... for the ceiling (a generous budget)
 
 _CACHE: dict[Any, Any] = {}
 
@@ -138,10 +146,10 @@ def run_episode(episode: Episode) -> dict[str, Any]:
         result = run_reach(planner, sim, q0, p, **kw)
         row["mode_used"] = "local"
     else:
-        ceiling = episode.mode == "ceiling"
+        default = CEILING_CANDIDATES if episode.mode == "ceiling" else PLANNED_CANDIDATES
         found = search_reach(
             planner, sim, q0, p, **kw, seed=episode.target,
-            candidates=CEILING_CANDIDATES if ceiling else PLANNED_CANDIDATES,
+            candidates=episode.candidates or default,
         )  # fmt: skip
         result = found.result
         row["mode_used"] = "local" if found.candidate == 0 else "planned"
@@ -275,14 +283,17 @@ def sweep(
     ray_address: str | None = None,
     progress: Callable[[int, int], None] | None = None,
     only: list[int] | None = None,
+    candidates: int = 0,
 ) -> tuple[list[dict], dict[str, Any]]:
     """Every (solver, target) episode; returns the rows and the per-solver summary.
 
-    ``only``: run just these target indices (the ceiling's unreached ones)."""
+    ``only``: run just these target indices (the ceiling's unreached ones);
+    ``candidates``: reconfigurations per target in the planned and ceiling modes (0: the
+    mode's default)."""
     which = range(len(targets)) if only is None else only
     episodes = [
         Episode(robot.spec, solver, i, tuple(float(x) for x in targets[i].p_world_ee), move,
-                hold, rate, mode)
+                hold, rate, mode, candidates)
         for solver in solvers
         for i in which
     ]  # fmt: skip
@@ -308,6 +319,7 @@ def _ceiling(robot, targets, rows, args) -> dict[str, Any]:
     extra, _ = sweep(
         robot, ["hybrid"], targets, move=args.move, hold=args.hold, rate=args.rate,
         mode="ceiling", workers=args.workers, ray_address=args.ray, only=rest,
+        candidates=args.ceiling_candidates,
     )  # fmt: skip
     found = {
         r["target"] for r in extra
@@ -333,6 +345,8 @@ def run(args: argparse.Namespace) -> int:
         raise AppError("need 0 ≤ --min-radius < --radius")
     if args.move <= 0 or args.hold < 0:
         raise AppError("--move must be > 0 and --hold ≥ 0")
+    if args.ceiling_candidates < 1:
+        raise AppError("--ceiling-candidates must be at least 1")
     robot = load_robot(args)
     tmp = prepare_out(args.out)
     t0 = time.perf_counter()
@@ -386,7 +400,7 @@ def run(args: argparse.Namespace) -> int:
         text += (
             f"\nCeiling: {100 * ceiling['share']:.0f} % of the targets reached within 5 mm with "
             f"the attitude held throughout, by any prioritised solver above or by the search "
-            f"with {CEILING_CANDIDATES} reconfigurations on the others "
+            f"with {args.ceiling_candidates} reconfigurations on the others "
             f"({ceiling['planner_reached']} of {ceiling['searched']} searched).\n"
         )
     (tmp / "sweep.md").write_text(text)
