@@ -187,10 +187,28 @@ def test_progress_line(monkeypatch):
     bar.update(100)
     bar.close()
     assert err.getvalue().startswith("\rrun [") and "100.0%" in err.getvalue()
-    quiet = output.Progress("run", 100)  # stderr is not a terminal here: silent
+    quiet = output.Progress("run", 100)  # stderr is not a terminal here: silent ...
     quiet.update(50)
     quiet.close()
-    assert err.getvalue().count("run [") == 1
+    assert err.getvalue().count("run") == 1
+
+
+def test_progress_in_a_log_is_a_plain_line_now_and_then(monkeypatch):
+    """Not a terminal (a log, CI): a line per ``log_every_s`` and one at the end, no ``\\r``;
+    a run shorter than that says nothing."""
+    err = io.StringIO()
+    monkeypatch.setattr(output.sys, "stderr", err)
+    clock = iter([0.0, 10.0, 31.0, 40.0, 65.0, 70.0])
+    monkeypatch.setattr(output.time, "monotonic", lambda: next(clock))
+    log = output.Progress("sweep", 600, enabled=False, log_every_s=30.0)  # t = 0
+    for done in (100, 200, 300, 400):  # t = 10, 31, 40, 65
+        log.update(done)
+    log.close()  # t = 70
+    assert err.getvalue().splitlines() == [
+        "sweep: 200/600 (33 %), 31 s",
+        "sweep: 400/600 (67 %), 65 s",
+        "sweep: 600/600 (100 %), 70 s",
+    ]
 
 
 def test_refuses_to_replace_a_foreign_directory(tmp_path: Path, capsys):

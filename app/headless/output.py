@@ -19,18 +19,32 @@ from ..errors import AppError
 MARKERS = ("summary.json", "comparison.json", "demo.json", "sweep.json")
 
 
-class Progress:
-    """One ``\\r`` line on stderr when it is a terminal; silent otherwise."""
+LOG_EVERY_S = 30.0  # [s] between two progress lines when stderr is not a terminal
 
-    def __init__(self, label: str, total: int, enabled: bool | None = None) -> None:
+
+class Progress:
+    """Progress on stderr: one ``\\r`` line on a terminal; otherwise (a log, CI) a plain
+    line every :data:`LOG_EVERY_S` seconds, so a short run stays silent and a long one is
+    seen to advance."""
+
+    def __init__(
+        self, label: str, total: int, enabled: bool | None = None, log_every_s: float = LOG_EVERY_S
+    ) -> None:
         self.label, self.total = label, max(int(total), 1)
         self.enabled = sys.stderr.isatty() if enabled is None else enabled
+        self.log_every_s = log_every_s
+        self._start = self._logged = time.monotonic()
         self._last = -1.0
+        self._lines = 0  # plain lines written (not a terminal)
 
     def update(self, done: int) -> None:
-        if not self.enabled:
-            return
         now = time.monotonic()
+        if not self.enabled:
+            if now - self._logged >= self.log_every_s:
+                self._logged = now
+                self._lines += 1
+                self._line(done, now)
+            return
         if now - self._last < 0.1 and done < self.total:
             return
         self._last = now
@@ -43,6 +57,16 @@ class Progress:
         if self.enabled:
             sys.stderr.write("\n")
             sys.stderr.flush()
+        elif self._lines:  # a log that showed progress also shows the end
+            self._line(self.total, time.monotonic())
+
+    def _line(self, done: int, now: float) -> None:
+        elapsed = now - self._start
+        sys.stderr.write(
+            f"{self.label}: {done}/{self.total} ({100 * done / self.total:.0f} %), "
+            f"{elapsed:.0f} s\n"
+        )
+        sys.stderr.flush()
 
 
 def prepare_out(out: Path) -> Path:

@@ -297,7 +297,7 @@ def sweep(
         for solver in solvers
         for i in which
     ]  # fmt: skip
-    bar = Progress("sweep", len(episodes))
+    bar = Progress("ceiling search" if mode == "ceiling" else "sweep", len(episodes))
     if progress is not None:
         bar.update = lambda done: progress(done, len(episodes))  # type: ignore[method-assign]
     n = workers or os.cpu_count() or 1
