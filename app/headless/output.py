@@ -35,14 +35,13 @@ class Progress:
         self.log_every_s = log_every_s
         self._start = self._logged = time.monotonic()
         self._last = -1.0
-        self._lines = 0  # plain lines written (not a terminal)
+        self._told = False  # a plain line was written (not a terminal)
 
     def update(self, done: int) -> None:
         now = time.monotonic()
         if not self.enabled:
             if now - self._logged >= self.log_every_s:
-                self._logged = now
-                self._lines += 1
+                self._logged, self._told = now, True
                 self._line(done, now)
             return
         if now - self._last < 0.1 and done < self.total:
@@ -57,7 +56,7 @@ class Progress:
         if self.enabled:
             sys.stderr.write("\n")
             sys.stderr.flush()
-        elif self._lines:  # a log that showed progress also shows the end
+        elif self._told:  # a log that showed progress also shows the end
             self._line(self.total, time.monotonic())
 
     def _line(self, done: int, now: float) -> None:

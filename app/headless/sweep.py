@@ -98,8 +98,12 @@ def command_line(args: argparse.Namespace) -> str:
         if value == defaults[key]:
             continue
         flag = "--" + key.replace("_", "-")
-        words.append(flag if value is True else f"{flag} {value:g}" if isinstance(value, float)
-                     else f"{flag} {value}")  # fmt: skip
+        if value is True:
+            words.append(flag)
+        elif isinstance(value, float):
+            words.append(f"{flag} {value:g}")
+        else:
+            words.append(f"{flag} {value}")
     robot = robot_options_text(args)
     return " ".join(words + ([robot] if robot else []))
 
@@ -115,7 +119,7 @@ class Episode(NamedTuple):
     hold: float
     rate: float
     mode: str = "local"  # "local" | "planned" | "ceiling"
-    candidates: int = 0  # reconfigurations to try (0: the mode's default)
+    candidates: int = 0  # reconfigurations to try (planned and ceiling modes)
 
 
 _CACHE: dict[Any, Any] = {}
@@ -146,11 +150,9 @@ def run_episode(episode: Episode) -> dict[str, Any]:
         result = run_reach(planner, sim, q0, p, **kw)
         row["mode_used"] = "local"
     else:
-        default = CEILING_CANDIDATES if episode.mode == "ceiling" else PLANNED_CANDIDATES
         found = search_reach(
-            planner, sim, q0, p, **kw, seed=episode.target,
-            candidates=episode.candidates or default,
-        )  # fmt: skip
+            planner, sim, q0, p, **kw, seed=episode.target, candidates=episode.candidates
+        )
         result = found.result
         row["mode_used"] = "local" if found.candidate == 0 else "planned"
         row["local_end_error"] = found.law_alone.end_error
@@ -283,13 +285,15 @@ def sweep(
     ray_address: str | None = None,
     progress: Callable[[int, int], None] | None = None,
     only: list[int] | None = None,
-    candidates: int = 0,
+    candidates: int | None = None,
 ) -> tuple[list[dict], dict[str, Any]]:
     """Every (solver, target) episode; returns the rows and the per-solver summary.
 
     ``only``: run just these target indices (the ceiling's unreached ones);
-    ``candidates``: reconfigurations per target in the planned and ceiling modes (0: the
-    mode's default)."""
+    ``candidates``: reconfigurations per target in the planned and ceiling modes (None:
+    the mode's default)."""
+    if candidates is None:
+        candidates = CEILING_CANDIDATES if mode == "ceiling" else PLANNED_CANDIDATES
     which = range(len(targets)) if only is None else only
     episodes = [
         Episode(robot.spec, solver, i, tuple(float(x) for x in targets[i].p_world_ee), move,
