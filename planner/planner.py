@@ -24,7 +24,7 @@ from .kernels.linalg import singular_values
 from .kinematics import compute_kinematics
 from .model import RobotModel
 from .solvers import PRIORITISED, SOLVER_NAMES, law_code
-from .step import measure, measure_and_plan_into, output_sizes
+from .step import OUTPUT_FIELDS, measure, measure_and_plan_into, output_sizes
 from .tables import robot_tables, settings_record, workspace
 from .types import (
     ROTATION_TOL,
@@ -88,6 +88,21 @@ def _c(x: object) -> np.ndarray:
     return np.ascontiguousarray(x, dtype=np.float64)
 
 
+class _StepSetup(NamedTuple):
+    """A step's inputs that depend on the settings only (:meth:`Planner._step_setup`)."""
+
+    settings: PlannerSettings  # the object and revision they were made for
+    revision: int
+    solver: str
+    record: np.recarray  # :func:`.tables.settings_record`
+    names: tuple[str, ...]  # the reported constraint rows
+    kinds: tuple[str, ...]
+    override: np.ndarray  # NaN per row: no activation forced
+    slices: tuple[slice, ...]  # the outputs in the step's buffer (:meth:`Planner._layout`)
+    size: int  # the buffer's length
+    threshold: float  # [m] the broad phase's (:meth:`Planner.broad_phase_threshold`)
+
+
 class Planner:
     """Hybrid task-priority planner (and baselines) for one free-floating robot."""
 
@@ -115,6 +130,7 @@ class Planner:
         self._a_max_set = np.full(robot.n, np.nan)  # per-joint overrides (NaN: default)
         self._record = self.settings_record()
         self._layouts: dict[int, tuple[np.ndarray, tuple[slice, ...]]] = {}
+        self._setup: _StepSetup | None = None
 
     def _arrays_bounded(self) -> np.ndarray:
         return np.array([i for i, j in enumerate(self.robot.joints) if j.bounded], dtype=int)
@@ -189,7 +205,7 @@ class Planner:
         if a_max is not None and not (math.isfinite(value) and value > 0.0):
             raise InvalidSetting(f"acceleration limit must be a number > 0, got {a_max!r}")
         self._a_max_set[index] = value
-        self._packed = None
+        self._packed = self._setup = None
 
     @property
     def acceleration_limits(self) -> np.ndarray:
@@ -210,75 +226,65 @@ class Planner:
         ``activation_override`` forces chosen constraints' activations (by name) to a
         value in [0, 1]: for teaching and for the invariance tests.
         """
-        s = self.settings
-        record = self.settings_record()
-        q = _c(q)
-        names, kinds = self.report_labels()
-        override, slices = self._layout(len(names))
+        setup = self._step_setup()
+        names, override = setup.names, setup.override
         if activation_override:
             override = override.copy()
             index = {name: i for i, name in enumerate(names)}
             for name, value in activation_override.items():
                 if name in index:
                     override[index[name]] = float(value)
-        buffer = np.empty(slices[-1].stop)
-        center, radius = _c(targets.obstacle_center), float(targets.obstacle_radius)
+        q, center, radius = _c(q), targets.obstacle_center, float(targets.obstacle_radius)
+        buffer = np.empty(setup.size)
+        # the targets' arrays as they are: Targets keeps them C-contiguous float64
         args = (
-            q,
-            center,
-            radius,
-            self.broad_phase_threshold(),
-            buffer,
-            self.tables,
-            self.work,
-            record,
-            _c(targets.p_world_ee),
-            _c(targets.R_world_ee),
-            _c(targets.R_world_base),
-            _c(targets.omega_ref_world),
-            _c(targets.v_ref_world_ee),
-            _c(targets.theta_ref),
-            _c(targets.dtheta_ref),
-            override,
-            float(dt),
-        )
+            q, center, radius, setup.threshold, buffer, self.tables, self.work, setup.record,
+            targets.p_world_ee, targets.R_world_ee, targets.R_world_base,
+            targets.omega_ref_world, targets.v_ref_world_ee, targets.theta_ref,
+            targets.dtheta_ref, override, float(dt),
+        )  # fmt: skip
         # one compiled call measures and plans, unless pairs need coal (or interpreted)
         pending, scalars = (1, None) if INTERPRETED else measure_and_plan_into(False, *args)
         if pending:
             self._complete_measure(q, center, radius)
             _, scalars = measure_and_plan_into(True, *args)
         residual, engaged, exact, out_of_reach = scalars
-        (dtheta, omega, omega_cmd, att_error, ee_error, margin, activation, p_ee, R_ee,
-         dtheta_law, p_joints) = (buffer[part] for part in slices)  # fmt: skip
+        # positional: a NamedTuple built from 16 keywords costs 2 µs, positionally 0.5 µs
+        (dtheta, omega, omega_cmd, att_error, p_error, r_error, margin, activation, p_ee, R_ee,
+         dtheta_law, p_joints) = [buffer[part] for part in setup.slices]  # fmt: skip
+        report = ConstraintReport(names, setup.kinds, margin, activation)
         return StepResult(
-            dtheta=dtheta,
-            omega_base_world=omega,
-            omega_cmd_world=omega_cmd,
-            attitude_error=att_error,
-            attitude_residual=residual,
-            ee_position_error=ee_error[:3],
-            ee_orientation_error=ee_error[3:],
-            ee_out_of_reach=out_of_reach,
-            constraints=ConstraintReport(names, kinds, margin, activation),
-            hard_stage_engaged=engaged,
-            hard_stage_attitude_exact=exact,
-            solver=s.solver,
-            p_world_ee=p_ee,
-            R_world_ee=R_ee.reshape(3, 3),
-            p_world_joints=p_joints.reshape(-1, 3),
-            dtheta_law=dtheta_law,
-        )
+            dtheta, omega, omega_cmd, att_error, residual, p_error, r_error, out_of_reach,
+            report, engaged, exact, setup.solver, p_ee, R_ee.reshape(3, 3),
+            p_joints.reshape(-1, 3), dtheta_law,
+        )  # fmt: skip
+
+    def _step_setup(self) -> _StepSetup:
+        """What a step reads of the settings, made again only when they change."""
+        s, setup = self.settings, self._setup
+        if setup is None or setup.settings is not s or setup.revision != s.revision:
+            names, kinds = self.report_labels()
+            override, slices = self._layout(len(names))
+            setup = self._setup = _StepSetup(
+                s, s.revision, s.solver, self.settings_record(), names, kinds, override,
+                slices, slices[-1].stop, self.broad_phase_threshold(),
+            )  # fmt: skip
+        return setup
 
     def _layout(self, rows: int) -> tuple[np.ndarray, tuple[slice, ...]]:
         """For ``rows`` reported constraint rows: the no-override row (NaN: no activation
         forced; the step only reads it, and it is not flagged read-only, which would
         compile the kernels a second time) and where each of
-        :data:`.step.OUTPUT_FIELDS` lies in a step's buffer. Made once per length."""
+        :data:`.step.OUTPUT_FIELDS` lies in a step's buffer (``ee_error`` as its position
+        and orientation halves). Made once per length."""
         layout = self._layouts.get(rows)
         if layout is None:
             ends = np.cumsum(output_sizes(self.robot.n, rows)).tolist()
-            slices = tuple(map(slice, [0, *ends[:-1]], ends))
-            layout = self._layouts[rows] = (np.full(rows, np.nan), slices)
+            slices = list(map(slice, [0, *ends[:-1]], ends))
+            e = OUTPUT_FIELDS.index("ee_error")  # as its position and orientation halves
+            ee = slices[e]
+            slices[e : e + 1] = [slice(ee.start, ee.start + 3), slice(ee.start + 3, ee.stop)]
+            layout = self._layouts[rows] = (np.full(rows, np.nan), tuple(slices))
         return layout
 
     def broad_phase_threshold(self) -> float:

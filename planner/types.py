@@ -24,6 +24,18 @@ MAX_JOINTS = 64  # a posture reference longer than this is refused unread
 RANGE_TOL = 1e-9  # [rad or m] a bound this far outside the URDF's is rounding, not an error
 
 
+def _as_float_array(value: object) -> object:
+    """``value`` as a C-contiguous float64 array if it holds real numbers; else as given
+    (for :func:`validate_targets` to refuse by name)."""
+    try:
+        array = np.asarray(value)
+    except (TypeError, ValueError):  # e.g. ragged
+        return value
+    if array.dtype.kind not in "fiub":
+        return value
+    return np.ascontiguousarray(array, dtype=np.float64)
+
+
 @dataclass
 class Targets:
     """What the user asks for (world frame)."""
@@ -38,6 +50,14 @@ class Targets:
     # A joint posture to follow (a planned path's sample): empty, or (n,) each [ours]
     theta_ref: np.ndarray = field(default_factory=lambda: np.zeros(0))  # [rad]
     dtheta_ref: np.ndarray = field(default_factory=lambda: np.zeros(0))  # [rad/s]
+
+    def __setattr__(self, name: str, value: object) -> None:
+        """The arrays are kept C-contiguous float64 (no copy when they are already): the
+        step hands them to compiled code as they are, and another layout would compile
+        it a second time."""
+        if name != "obstacle_radius":
+            value = _as_float_array(value)
+        object.__setattr__(self, name, value)
 
     def copy(self) -> Targets:
         return Targets(
