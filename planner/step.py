@@ -136,7 +136,7 @@ def plan_step(
         no_motion = np.zeros(n)
         first = stack(position_rows(t, w.S, ff.K, joints, pairs, w.witness, s, no_motion, forced),
                       base_rows)  # fmt: skip
-    problem = make_problem(ff, att, ee, first, att_on)
+    problem = make_problem(ff, att, ee, first, att_on, s)
     dtheta = solve(law, problem, s)
     rows = first
     if s.damper_rows:

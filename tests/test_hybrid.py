@@ -6,6 +6,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from space_teleop.planner.solvers.common import damping_sigma
 from space_teleop.planner.solvers.hybrid import refine_floor
 
 N = 7
@@ -71,3 +72,37 @@ def test_no_floor_or_a_failed_solve_leaves_x_alone() -> None:
     assert np.array_equal(refine_floor(M, x.copy(), 0.0), x)
     nan = np.full(N, np.nan)
     assert np.isnan(refine_floor(M, nan.copy(), FLOOR)).all()
+
+
+@pytest.mark.parametrize("seed", range(8))
+@pytest.mark.parametrize("rows", [3, 6])
+def test_damping_sigma_is_the_clipped_singular_value(seed: int, rows: int) -> None:
+    """``damping_sigma`` = min(σ_k, ε) for J_g (k = m) and J_g P (k = min(m, n − 3)) of a
+    7-joint arm, for thresholds below, near and above σ_k — whether the Cholesky test
+    or the spectrum answers. 1e-9: the Gram route's precision at these σ (≥ 1e-3)."""
+    rng = np.random.default_rng(seed)
+    J_b, J = rng.normal(size=(3, 7)), rng.normal(size=(rows, 7))
+    _, _, Vt = np.linalg.svd(J_b, full_matrices=False)
+    P_perp = Vt.T @ Vt
+    P = np.eye(7) - P_perp
+    for A, k in ((J, rows), (J @ P, min(rows, 4))):
+        sigma_k = np.linalg.svd(A, compute_uv=False)[k - 1]
+        for epsilon in (0.3 * sigma_k, 0.999 * sigma_k, 1.001 * sigma_k, 3.0 * sigma_k):
+            got = damping_sigma(np.ascontiguousarray(A), k, epsilon, P_perp)
+            assert got == pytest.approx(min(sigma_k, epsilon), abs=1e-9)
+
+
+def test_damping_sigma_with_a_rank_deficient_attitude_jacobian() -> None:
+    """J_b of rank 2 (P of rank 5): the joint-space test reads five σ's of J_g P, so it
+    may only refuse more often; σ_4 still comes out exact."""
+    rng = np.random.default_rng(3)
+    J_b = np.outer(rng.normal(size=3), rng.normal(size=7))
+    J_b += np.outer(rng.normal(size=3), rng.normal(size=7))
+    _, _, Vt = np.linalg.svd(J_b, full_matrices=False)
+    P_perp = Vt[:2].T @ Vt[:2]
+    A = np.ascontiguousarray(rng.normal(size=(6, 7)) @ (np.eye(7) - P_perp))
+    sigma = np.linalg.svd(A, compute_uv=False)
+    for epsilon in (0.5 * sigma[3], 0.5 * (sigma[3] + sigma[4]), 2.0 * sigma[3]):
+        assert damping_sigma(A, 4, epsilon, P_perp) == pytest.approx(
+            min(sigma[3], epsilon), abs=1e-9
+        )

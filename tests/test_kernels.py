@@ -730,3 +730,21 @@ def test_gram_singular_values_of_a_jacobian_at_the_damping_threshold():
             linalg.gram_singular_values(A), np.linalg.svd(A, compute_uv=False), atol=1e-11
         )
     assert np.all(linalg.gram_singular_values(np.zeros((3, 7))) == 0.0)
+
+
+@settings(max_examples=80, deadline=None)
+@given(st.integers(1, 8), st.integers(0, 2**32 - 1), st.floats(-0.5, 2.0))
+def test_eigenvalues_exceed_agrees_with_the_spectrum(n, seed, where):
+    """A Cholesky of ``G − floor I`` succeeds exactly when λ_min(G) > floor, away from
+    the boundary by more than round-off (1e-12 ‖G‖: Cholesky is backward stable)."""
+    B = np.random.default_rng(seed).normal(size=(n, n))
+    G = B @ B.T
+    values = np.linalg.eigvalsh(G)
+    floor = values[0] * where  # below, at or above the smallest eigenvalue
+    if abs(values[0] - floor) <= 1e-12 * values[-1]:
+        return
+    assert linalg.eigenvalues_exceed(G, floor) == (values[0] > floor)
+
+
+def test_eigenvalues_exceed_is_false_for_nan():
+    assert not linalg.eigenvalues_exceed(np.full((3, 3), np.nan), 0.0)

@@ -12,7 +12,8 @@ inside one compiled step instead. Each is checked against LAPACK/numpy in
 - :func:`symmetric_eigenvalues` (cyclic Jacobi) and :func:`gram_singular_values`: the
   singular values of a few-row matrix from its ``m × m`` Gram matrix, cheaper than
   :func:`svd_thin` and accurate to ``~1e-8 σ_max`` absolutely (squaring), which is
-  what a damping threshold needs.
+  what a damping threshold needs; :func:`eigenvalues_exceed`: whether a symmetric
+  matrix's eigenvalues all exceed a floor, by one Cholesky (cheaper still).
 """
 
 from __future__ import annotations
@@ -257,27 +258,22 @@ def symmetric_eigenvalues(G: np.ndarray) -> np.ndarray:
 
 
 @kernel
-def gram_singular_values(A: np.ndarray) -> np.ndarray:
-    """Singular values of ``A`` (``min(m, n)`` of them), descending, from the eigenvalues
-    of its smaller Gram matrix (``A Aᵗ`` or ``Aᵗ A``, of ``A`` scaled to max |a| = 1).
-
-    Squaring costs precision at the bottom of the spectrum only: a σ below about
-    ``1e-8 σ_max`` is known to ``~1e-8 σ_max``. Use :func:`singular_values` where that
-    matters; the variable damping (thresholds ~1e-2) does not.
-    """
+def scaled_gram(A: np.ndarray) -> tuple[np.ndarray, float]:
+    """``(G, scale)``: the smaller Gram matrix (``B Bᵗ`` or ``Bᵗ B``) of ``B = A / scale``,
+    ``scale = max |a_ij|`` (``A = 0``: ``G = 0``, scale 0)."""
     m, n = A.shape
+    k = min(m, n)
     scale = 0.0
     for i in range(m):
         for j in range(n):
             scale = max(scale, abs(A[i, j]))
+    G = np.zeros((k, k))
     if scale == 0.0:
-        return np.zeros(min(m, n))
+        return G, 0.0
     B = np.empty((m, n))  # divide (1/scale overflows for subnormals)
     for i in range(m):
         for j in range(n):
             B[i, j] = A[i, j] / scale
-    k = min(m, n)
-    G = np.zeros((k, k))
     for a in range(k):
         for b in range(a + 1):
             acc = 0.0
@@ -289,8 +285,50 @@ def gram_singular_values(A: np.ndarray) -> np.ndarray:
                     acc += B[i, a] * B[i, b]
             G[a, b] = acc
             G[b, a] = acc
+    return G, scale
+
+
+@kernel
+def eigenvalues_exceed(G: np.ndarray, floor: float) -> bool:
+    """Whether every eigenvalue of the symmetric ``G`` exceeds ``floor``: ``G − floor I``
+    has a Cholesky factor (Sylvester's law of inertia).
+
+    Cholesky is backward stable: a success shows the eigenvalues above
+    ``floor − O(n u ‖G‖)`` (``u`` the unit round-off), and it costs a fraction of a
+    spectrum.
+    """
+    n = G.shape[0]
+    L = np.empty((n, n))
+    for j in range(n):
+        d = G[j, j] - floor
+        for p in range(j):
+            d -= L[j, p] * L[j, p]
+        if not d > 0.0:  # also catches NaN
+            return False
+        d = math.sqrt(d)
+        L[j, j] = d
+        for i in range(j + 1, n):
+            acc = G[i, j]
+            for p in range(j):
+                acc -= L[i, p] * L[j, p]
+            L[i, j] = acc / d
+    return True
+
+
+@kernel
+def gram_singular_values(A: np.ndarray) -> np.ndarray:
+    """Singular values of ``A`` (``min(m, n)`` of them), descending, from the eigenvalues
+    of its :func:`scaled_gram`.
+
+    Squaring costs precision at the bottom of the spectrum only: a σ below about
+    ``1e-8 σ_max`` is known to ``~1e-8 σ_max``. Use :func:`singular_values` where that
+    matters; the variable damping (thresholds ~1e-2) does not.
+    """
+    G, scale = scaled_gram(A)
+    if scale == 0.0:
+        return np.zeros(G.shape[0])
     values = symmetric_eigenvalues(G)
-    for i in range(k):
+    for i in range(values.shape[0]):
         values[i] = math.sqrt(max(values[i], 0.0)) * scale
     return values
 
@@ -337,6 +375,23 @@ if INTERPRETED:
 
     def symmetric_eigenvalues(G: np.ndarray) -> np.ndarray:  # noqa: F811
         return np.linalg.eigvalsh(G)[::-1].copy()
+
+    def scaled_gram(A: np.ndarray) -> tuple[np.ndarray, float]:  # noqa: F811
+        scale = float(np.max(np.abs(A))) if A.size else 0.0
+        k = min(A.shape)
+        if scale == 0.0:
+            return np.zeros((k, k)), 0.0
+        B = A / scale
+        return (B @ B.T if A.shape[0] <= A.shape[1] else B.T @ B), scale
+
+    def eigenvalues_exceed(G: np.ndarray, floor: float) -> bool:  # noqa: F811
+        if not np.isfinite(G).all():
+            return False
+        try:
+            np.linalg.cholesky(G - floor * np.eye(G.shape[0]))
+        except np.linalg.LinAlgError:
+            return False
+        return True
 
     def gram_singular_values(A: np.ndarray) -> np.ndarray:  # noqa: F811
         scale = float(np.max(np.abs(A))) if A.size else 0.0

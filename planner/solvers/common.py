@@ -7,13 +7,22 @@ else 0 (Nakamura; Chiaverini 1997).
 
 from __future__ import annotations
 
+import math
 from typing import NamedTuple
 
 import numpy as np
 
 from ..constraints.rows import ConstraintRows
 from ..kernels import kernel
-from ..kernels.linalg import cholesky_solve, gram_singular_values, matmul, singular_values, tmatvec
+from ..kernels.linalg import (
+    cholesky_solve,
+    eigenvalues_exceed,
+    matmul,
+    scaled_gram,
+    singular_values,
+    symmetric_eigenvalues,
+    tmatvec,
+)
 from ..kinematics import FreeFloating
 from ..tasks.task import TaskRows
 
@@ -28,20 +37,53 @@ class Problem(NamedTuple):
     ee: TaskRows  # end-effector rows (0, 3 or 6)
     constraints: ConstraintRows  # active constraint rows and their weights w_c h
     attitude_enabled: bool  # the law holds the attitude (ee-only never does)
-    sigma_ee: np.ndarray  # singular values of the ee rows' J_g (empty: no rows)
-    sigma_ee_p: np.ndarray  # ... of J_g P (the task restricted to the reaction null space)
+    # what the variable dampings read of two spectra (:func:`damping_sigma`):
+    sigma_ee: float  # min(σ_min(J_g), ε_ee), J_g the ee rows (no rows: ε_ee)
+    sigma_ee_p: float  # min(σ_k(J_g P), ε_AS), k = min(m, n − 3) (k ≤ 0: ε_AS)
 
 
 @kernel
-def make_problem(ff, attitude, ee, constraints, attitude_enabled) -> Problem:
-    """A :class:`Problem`, with the spectra the damping reads computed once per step
-    (from the Gram matrices: the damping thresholds need no more precision)."""
-    if ee.J.shape[0] == 0:
-        return Problem(ff, attitude, ee, constraints, attitude_enabled, np.zeros(0), np.zeros(0))
-    return Problem(
-        ff, attitude, ee, constraints, attitude_enabled,
-        gram_singular_values(ee.J), gram_singular_values(matmul(ee.J, ff.P)),
-    )  # fmt: skip
+def damping_sigma(A, k, epsilon, P_perp) -> float:
+    """``min(σ_k(A), ε)`` (σ descending, k from 1): all that a variable damping with
+    threshold ``ε`` reads of ``A``'s spectrum.
+
+    The spectrum is computed only when needed: when the Gram matrix ``G`` of ``A / s``
+    (``s = max |a_ij|``) less ``(ε/s)² I`` has a Cholesky factor, σ_k ≥ ε
+    (:func:`.linalg.eigenvalues_exceed`). That shows every σ at least ε, so for
+    ``k < min(m, n)`` — ``A = J_g P``, whose rank is that of ``P`` — the Gram matrix is
+    taken in joint space with ``P_perp`` added: ``Bᵗ B + (I − P)`` has the squared
+    singular values of ``B = A / s`` on the range of ``P`` and 1 on its complement, so
+    the test reads the σ's inside the reaction null space only (all of them, hence
+    σ_k's own when ``P`` has rank k, and conservatively otherwise).
+    """
+    m, n = A.shape
+    G, scale = scaled_gram(A)
+    if scale == 0.0:
+        return 0.0
+    floor = (epsilon / scale) ** 2
+    if k == min(m, n):
+        if eigenvalues_exceed(G, floor):
+            return epsilon
+    else:
+        B = A / scale
+        if eigenvalues_exceed(P_perp + matmul(np.ascontiguousarray(B.T), B), floor):
+            return epsilon
+    sigma_k = math.sqrt(max(symmetric_eigenvalues(G)[k - 1], 0.0)) * scale
+    return epsilon if sigma_k >= epsilon else sigma_k  # NaN stays NaN
+
+
+@kernel
+def make_problem(ff, attitude, ee, constraints, attitude_enabled, s) -> Problem:
+    """A :class:`Problem`, with what the dampings read of the spectra computed once per
+    step (:func:`damping_sigma`)."""
+    m, n = ee.J.shape
+    sigma_ee, sigma_ee_p = s.damping_epsilon_ee, s.as_epsilon
+    if m > 0:
+        sigma_ee = damping_sigma(ee.J, min(m, n), s.damping_epsilon_ee, ff.P_perp)
+    k = min(m, n - 3)
+    if k > 0:
+        sigma_ee_p = damping_sigma(matmul(ee.J, ff.P), k, s.as_epsilon, ff.P_perp)
+    return Problem(ff, attitude, ee, constraints, attitude_enabled, sigma_ee, sigma_ee_p)
 
 
 @kernel
@@ -101,11 +143,9 @@ def primary_damped(problem: Problem, s) -> np.ndarray:
 @kernel
 def ee_damping(problem: Problem, s) -> float:
     """λ² of the secondary least squares: the floor plus the ee rows' variable damping."""
-    lambda2 = s.damping_min**2
-    if problem.sigma_ee.shape[0] > 0:
-        sigma_min = problem.sigma_ee[-1]
-        lambda2 += variable_damping(sigma_min, s.damping_epsilon_ee, s.damping_max_ee)
-    return lambda2
+    return s.damping_min**2 + variable_damping(
+        problem.sigma_ee, s.damping_epsilon_ee, s.damping_max_ee
+    )
 
 
 @kernel

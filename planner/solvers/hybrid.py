@@ -53,8 +53,7 @@ def secondary_weights(problem: Problem, s) -> tuple[float, float]:
     k = min(m, n - 3)
     if not problem.attitude_enabled or k <= 0:
         return 0.0, lambda2
-    sigma_k = problem.sigma_ee_p[k - 1]
-    lambda2 += variable_damping(sigma_k, s.as_epsilon, s.as_damping_max)
+    lambda2 += variable_damping(problem.sigma_ee_p, s.as_epsilon, s.as_damping_max)
     return s.reaction_penalty, lambda2
 
 
