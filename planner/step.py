@@ -36,7 +36,15 @@ from .kernels import inline_kernel, kernel
 from .kernels.distance import clearance_distances
 from .kernels.dynamics import centroidal_map_into
 from .kernels.linalg import matmul, matvec
-from .solvers import holds_attitude, is_prioritised, make_problem, solve, with_rows
+from .solvers import (
+    finish,
+    holds_attitude,
+    is_prioritised,
+    make_problem,
+    prepare,
+    takes_rows,
+    with_rows,
+)
 from .tasks import attitude, end_effector, posture
 
 
@@ -137,7 +145,8 @@ def plan_step(
         first = stack(position_rows(t, w.S, ff.K, joints, pairs, w.witness, s, no_motion, forced),
                       base_rows)  # fmt: skip
     problem = make_problem(ff, att, ee, first, att_on, s)
-    dtheta = solve(law, problem, s)
+    normal = prepare(law, problem, s)
+    dtheta = finish(law, problem, normal, s)
     rows = first
     if s.damper_rows:
         rows = stack(position_rows(t, w.S, ff.K, joints, pairs, w.witness, s, dtheta, forced),
@@ -152,8 +161,8 @@ def plan_step(
         rows = stack(rows, speed_rows(dtheta, t.v_max, speeds, s))
     else:
         speeds = Activations(speeds.margin[:0], speeds.h[:0])
-    if rows.J.shape[0] > first.J.shape[0]:
-        dtheta = solve(law, with_rows(problem, rows), s)
+    if takes_rows(law) and rows.J.shape[0] > first.J.shape[0]:
+        dtheta = finish(law, with_rows(problem, rows), normal, s)
     finite = ff.ok
     for i in range(n):
         if not math.isfinite(dtheta[i]):

@@ -36,7 +36,7 @@ def test_refinement_squares_the_floor_bias(seed: int, lambda2_var: float) -> Non
     H, g, e, V = _normal_equations(rng, 6, lambda2_var)
     M = H + (lambda2_var + FLOOR) * np.eye(N)
     x1 = np.linalg.solve(M, g)
-    x2 = refine_floor(M.copy(), x1.copy(), FLOOR)
+    x2 = refine_floor(np.linalg.cholesky(M), x1.copy(), FLOOR)
     g_e, x1_e, x2_e = V.T @ g, V.T @ x1, V.T @ x2
     for i in range(N):
         a = max(e[i], 0.0) + lambda2_var
@@ -62,16 +62,16 @@ def test_refined_gain_stays_bounded_near_a_singularity(seed: int) -> None:
     r = U[:, 2] * rng.uniform(0.1, 1.0)  # along the weakest direction
     lambda2 = FLOOR + 0.05**2 * rng.uniform(0.0, 1.0)
     M = J.T @ J + lambda2 * np.eye(N)
-    x = refine_floor(M.copy(), np.linalg.solve(M, J.T @ r), FLOOR)
+    x = refine_floor(np.linalg.cholesky(M), np.linalg.solve(M, J.T @ r), FLOOR)
     assert np.linalg.norm(x) <= np.linalg.norm(r) / np.sqrt(lambda2) * (1 + 1e-9)
 
 
 def test_no_floor_or_a_failed_solve_leaves_x_alone() -> None:
-    M = np.eye(N)
+    L = np.eye(N)  # the factor of M = I
     x = np.arange(N, dtype=float)
-    assert np.array_equal(refine_floor(M, x.copy(), 0.0), x)
+    assert np.array_equal(refine_floor(L, x.copy(), 0.0), x)
     nan = np.full(N, np.nan)
-    assert np.isnan(refine_floor(M, nan.copy(), FLOOR)).all()
+    assert np.isnan(refine_floor(L, nan.copy(), FLOOR)).all()
 
 
 @pytest.mark.parametrize("seed", range(8))

@@ -6,7 +6,8 @@ inside one compiled step instead. Each is checked against LAPACK/numpy in
 ``tests/test_kernels.py``.
 
 - :func:`lu_solve`: ``A⁻¹ B`` by LU with partial pivoting;
-- :func:`cholesky_solve`: ``H⁻¹ g`` for symmetric positive definite ``H``;
+- :func:`cholesky_solve`: ``H⁻¹ g`` for symmetric positive definite ``H``
+  (:func:`cholesky_factor` then :func:`cholesky_substitute`, to reuse the factor);
 - :func:`svd_thin`: ``A = U diag(σ) Vᵗ`` for ``m ≤ n`` by one-sided Jacobi (Hestenes) on
   ``Aᵗ``: accurate to round-off in every singular value, σ descending;
 - :func:`symmetric_eigenvalues` (cyclic Jacobi) and :func:`gram_singular_values`: the
@@ -108,8 +109,9 @@ def lu_solve(A: np.ndarray, B: np.ndarray) -> tuple[np.ndarray, bool]:
 
 
 @kernel
-def cholesky_solve(H: np.ndarray, g: np.ndarray) -> tuple[np.ndarray, bool]:
-    """``(H⁻¹ g, ok)`` for symmetric positive definite ``H`` (lower Cholesky factor)."""
+def cholesky_factor(H: np.ndarray) -> tuple[np.ndarray, bool]:
+    """``(L, ok)``: the lower Cholesky factor of symmetric ``H``, ``H = L Lᵗ``; ``ok`` is
+    False when ``H`` is not positive definite (or holds NaN)."""
     n = H.shape[0]
     L = np.zeros((n, n))
     for j in range(n):
@@ -117,7 +119,7 @@ def cholesky_solve(H: np.ndarray, g: np.ndarray) -> tuple[np.ndarray, bool]:
         for p in range(j):
             s -= L[j, p] * L[j, p]
         if not s > 0.0:  # also catches NaN
-            return np.zeros(n), False
+            return L, False
         d = math.sqrt(s)
         L[j, j] = d
         for i in range(j + 1, n):
@@ -125,6 +127,13 @@ def cholesky_solve(H: np.ndarray, g: np.ndarray) -> tuple[np.ndarray, bool]:
             for p in range(j):
                 s -= L[i, p] * L[j, p]
             L[i, j] = s / d
+    return L, True
+
+
+@kernel
+def cholesky_substitute(L: np.ndarray, g: np.ndarray) -> np.ndarray:
+    """``(L Lᵗ)⁻¹ g`` from the factor of :func:`cholesky_factor` (two triangular solves)."""
+    n = L.shape[0]
     y = np.empty(n)
     for i in range(n):
         s = g[i]
@@ -137,7 +146,16 @@ def cholesky_solve(H: np.ndarray, g: np.ndarray) -> tuple[np.ndarray, bool]:
         for p in range(i + 1, n):
             s -= L[p, i] * x[p]
         x[i] = s / L[i, i]
-    return x, True
+    return x
+
+
+@kernel
+def cholesky_solve(H: np.ndarray, g: np.ndarray) -> tuple[np.ndarray, bool]:
+    """``(H⁻¹ g, ok)`` for symmetric positive definite ``H`` (lower Cholesky factor)."""
+    L, ok = cholesky_factor(H)
+    if not ok:
+        return np.zeros(H.shape[0]), False
+    return cholesky_substitute(L, g), True
 
 
 @kernel
@@ -358,6 +376,17 @@ if INTERPRETED:
             return np.linalg.solve(A, B), True
         except np.linalg.LinAlgError:
             return B.copy(), False
+
+    def cholesky_factor(H: np.ndarray) -> tuple[np.ndarray, bool]:  # noqa: F811
+        if not np.isfinite(H).all():
+            return np.zeros_like(H), False
+        try:
+            return np.linalg.cholesky(H), True
+        except np.linalg.LinAlgError:
+            return np.zeros_like(H), False
+
+    def cholesky_substitute(L: np.ndarray, g: np.ndarray) -> np.ndarray:  # noqa: F811
+        return np.linalg.solve(L.T, np.linalg.solve(L, g))
 
     def cholesky_solve(H: np.ndarray, g: np.ndarray) -> tuple[np.ndarray, bool]:  # noqa: F811
         try:

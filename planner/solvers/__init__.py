@@ -1,6 +1,9 @@
 """Solvers, selectable by name at run time, all with one signature ``(Problem, s) → θ̇``.
 
-One module per law; :func:`solve` dispatches on the law's code (``s.law``).
+One module per law; :func:`solve` dispatches on the law's code (``s.law``). A law with
+constraint rows solves in two parts, so that a step's second solve (with the
+joint-speed rows) reuses the first's task rows: :func:`prepare` builds the normal
+equations of the task rows, :func:`finish` adds the constraint rows and solves.
 """
 
 from __future__ import annotations
@@ -10,7 +13,7 @@ import numpy as np
 from ..errors import UnknownSolver
 from ..kernels import kernel
 from . import chiaverini, ee_only, extended_ls, hybrid, rns_strict
-from .common import Problem, make_problem, with_rows
+from .common import Normal, Problem, make_problem, no_normal, with_rows
 
 SOLVER_NAMES: tuple[str, ...] = (
     "hybrid",
@@ -48,27 +51,55 @@ def holds_attitude(law: int, attitude_enabled: bool) -> bool:
 
 
 @kernel
-def solve(law: int, problem: Problem, s) -> np.ndarray:
-    """θ̇ of control law ``law``."""
-    if law == HYBRID:
-        return hybrid.solve(problem, s)
-    if law == UNCOMPENSATED:
-        return hybrid.solve_uncompensated(problem, s)
+def takes_rows(law: int) -> bool:
+    """Whether law ``law`` reads the constraint rows (rns-strict and chiaverini do not)."""
+    return law not in (RNS_STRICT, CHIAVERINI)
+
+
+@kernel
+def prepare(law: int, problem: Problem, s) -> Normal:
+    """Law ``law``'s normal equations for its task rows, once per step (empty for the
+    laws without rows)."""
+    if law in (HYBRID, UNCOMPENSATED):
+        return hybrid.prepare(problem, s, law == HYBRID)
+    if law == EXTENDED_LS:
+        return extended_ls.prepare(problem, s)
+    if law == EE_ONLY:
+        return ee_only.prepare(problem, s)
+    return no_normal()
+
+
+@kernel
+def finish(law: int, problem: Problem, normal: Normal, s) -> np.ndarray:
+    """θ̇ of law ``law`` with ``problem``'s constraint rows, from :func:`prepare`'s
+    ``normal``: the step calls it once without and once with the joint-speed rows."""
+    if law in (HYBRID, UNCOMPENSATED):
+        return hybrid.finish(problem, normal, s, law == HYBRID)
     if law == RNS_STRICT:
         return rns_strict.solve(problem, s)
     if law == CHIAVERINI:
         return chiaverini.solve(problem, s)
     if law == EXTENDED_LS:
-        return extended_ls.solve(problem, s)
-    return ee_only.solve(problem, s)
+        return extended_ls.finish(problem, normal, s)
+    return ee_only.finish(problem, normal, s)
+
+
+@kernel
+def solve(law: int, problem: Problem, s) -> np.ndarray:
+    """θ̇ of control law ``law``."""
+    return finish(law, problem, prepare(law, problem, s), s)
 
 
 __all__ = [
     "PRIORITISED",
     "SOLVER_NAMES",
+    "Normal",
     "Problem",
+    "finish",
     "law_code",
     "make_problem",
+    "prepare",
     "solve",
+    "takes_rows",
     "with_rows",
 ]

@@ -42,6 +42,31 @@ class Problem(NamedTuple):
     sigma_ee_p: float  # min(σ_k(J_g P), ε_AS), k = min(m, n − 3) (k ≤ 0: ε_AS)
 
 
+class Normal(NamedTuple):
+    """A least-squares law's normal equations for its task rows, built once per step
+    (``prepare``); each solve adds that solve's constraint rows to a copy (``finish``)."""
+
+    dtheta_1: np.ndarray  # (n,) the primary's command the rows are compensated for (or empty)
+    H: np.ndarray  # (n, n) Σ Jᵗ W J over the task rows (and a law's own terms)
+    g: np.ndarray  # (n,) Σ Jᵗ W rate
+    lambda2: float  # the damping λ² the solve adds
+
+
+@kernel
+def no_normal() -> Normal:
+    """The :class:`Normal` of a law without constraint rows (it solves in ``finish``)."""
+    return Normal(np.zeros(0), np.zeros((0, 0)), np.zeros(0), 0.0)
+
+
+@kernel
+def add_rows(normal: Normal, J, rate, weight) -> tuple[np.ndarray, np.ndarray]:
+    """Copies of ``normal``'s ``H`` and ``g`` with the rows ``J θ̇ ≈ rate`` (weights) added
+    (:func:`accumulate`: the sums run in the order the rows would have been stacked)."""
+    H, g = normal.H.copy(), normal.g.copy()
+    accumulate(H, g, J, rate, weight)
+    return H, g
+
+
 @kernel
 def damping_sigma(A, k, epsilon, P_perp) -> float:
     """``min(σ_k(A), ε)`` (σ descending, k from 1): all that a variable damping with

@@ -19,16 +19,19 @@ no ``J_g P`` is ever inverted, so there is no algorithmic singularity.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from ..kernels import kernel
-from ..kernels.linalg import cholesky_solve, matvec
+from ..kernels.linalg import cholesky_factor, cholesky_substitute, matvec
 from .common import (
+    Normal,
     Problem,
     accumulate,
+    add_rows,
     ee_damping,
     primary_damped,
-    solve_normal,
     variable_damping,
 )
 
@@ -58,9 +61,9 @@ def secondary_weights(problem: Problem, s) -> tuple[float, float]:
 
 
 @kernel
-def refine_floor(M, x, floor):
-    """``x + M⁻¹ (λ_min² x)``: one refinement step of ``M x = g`` toward ``M − λ_min² I``
-    [ours].
+def refine_floor(L, x, floor):
+    """``x + M⁻¹ (λ_min² x)``, ``M = L Lᵗ``: one refinement step of ``M x = g`` toward
+    ``M − λ_min² I`` [ours].
 
     ``M = H + λ² I`` with ``λ² = λ_min² + λ²_var``; the floor ``λ_min`` only keeps ``M``
     positive definite where ``H`` is rank deficient (the self-motion that no row sees),
@@ -69,42 +72,60 @@ def refine_floor(M, x, floor):
     and leaves the variable damping (near a singularity) as it is. ``x`` has no
     component along ``H``'s null space (``g`` has none), nor has the correction; the
     gain along an eigenvector grows at most from ``1/(e + λ²)`` to ``2/(e + λ²)``, so the
-    secondary's gain stays bounded by ``1/λ`` (not ``1/(2λ)``).
+    secondary's gain stays bounded by ``1/λ`` (not ``1/(2λ)``). A failed solve (``x``
+    not finite) is returned as it is.
     """
-    if not floor > 0.0 or not np.isfinite(x).all():
+    if not floor > 0.0:
         return x
-    dx, ok = cholesky_solve(M, floor * x)
-    return x + dx if ok else x
+    for i in range(x.shape[0]):
+        if not math.isfinite(x[i]):
+            return x
+    return x + cholesky_substitute(L, floor * x)
 
 
 @kernel
-def solve_compensated(problem: Problem, s, compensate: bool) -> np.ndarray:
-    ff, ee, c = problem.ff, problem.ee, problem.constraints
+def prepare(problem: Problem, s, compensate: bool) -> Normal:
+    """The primary ``θ̇_1`` and the secondary's task part: ``H = μ (I − P) + J_gᵗ J_g``,
+    ``g = J_gᵗ ẋ*'`` (compensated: ``ẋ*' = ẋ* − J_g θ̇_1``), ``λ²``."""
+    ff, ee = problem.ff, problem.ee
     n = ff.P.shape[0]
     dtheta_1 = primary_damped(problem, s)
-    rate_ee, rate_c = ee.rate, c.rate
+    rate_ee = ee.rate
     if compensate:  # "null-space task compensation in the joint space"
         rate_ee = rate_ee - matvec(ee.J, dtheta_1)
-        rate_c = rate_c - matvec(c.J, dtheta_1)
     mu, lambda2 = secondary_weights(problem, s)
     # μ ‖(I − P) θ̇‖² = μ θ̇ᵀ (I − P) θ̇, since I − P is a symmetric projector.
     H = mu * ff.P_perp if mu > 0.0 else np.zeros((n, n))
     g = np.zeros(n)
     accumulate(H, g, ee.J, rate_ee, np.ones(ee.J.shape[0]))
-    accumulate(H, g, c.J, rate_c, c.weight)
-    dtheta_2 = refine_floor(H, solve_normal(H, g, lambda2), s.damping_min**2)  # H += λ² I
+    return Normal(dtheta_1, H, g, lambda2)
+
+
+@kernel
+def finish(problem: Problem, normal: Normal, s, compensate: bool) -> np.ndarray:
+    """``θ̇ = θ̇_1 + P θ̇_2`` with the constraint rows of ``problem`` added to ``normal``."""
+    c = problem.constraints
+    rate_c = c.rate
+    if compensate:
+        rate_c = rate_c - matvec(c.J, normal.dtheta_1)
+    M, g = add_rows(normal, c.J, rate_c, c.weight)
+    for a in range(M.shape[0]):
+        M[a, a] += normal.lambda2
+    L, ok = cholesky_factor(M)
+    dtheta_2 = cholesky_substitute(L, g) if ok else np.full(g.shape[0], np.nan)
+    dtheta_2 = refine_floor(L, dtheta_2, s.damping_min**2)
     if not problem.attitude_enabled:
         return dtheta_2
-    return dtheta_1 + matvec(ff.P, dtheta_2)
+    return normal.dtheta_1 + matvec(problem.ff.P, dtheta_2)
 
 
 @kernel
 def solve(problem: Problem, s) -> np.ndarray:
     """Hybrid law with null-space task compensation."""
-    return solve_compensated(problem, s, True)
+    return finish(problem, prepare(problem, s, True), s, True)
 
 
 @kernel
 def solve_uncompensated(problem: Problem, s) -> np.ndarray:
     """Hybrid law without compensation: the secondary ignores what θ̇_1 already does."""
-    return solve_compensated(problem, s, False)
+    return finish(problem, prepare(problem, s, False), s, False)
