@@ -8,7 +8,7 @@ orchestrator over the concept modules:
 2. the attitude and end-effector rows (:mod:`.tasks`);
 3. the joint-position and clearance rows with their activations (:mod:`.constraints`);
 4. the selected law (:mod:`.solvers`), then the joint-speed rows measured on its
-   solution and a re-solve if any is active;
+   solution and, if any is active, a second solve from the same task part;
 5. the hard stage (:mod:`.hard_stage`).
 
 :func:`measure_and_plan_into` is ``Planner.step``'s one compiled call (both, the

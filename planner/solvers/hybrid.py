@@ -15,6 +15,10 @@
 
 Since ``J_b P = 0`` the attitude rate is ``J_b θ̇_1`` whatever ``θ̇_2`` and the ``h_i``;
 no ``J_g P`` is ever inverted, so there is no algorithmic singularity.
+
+In code: :func:`prepare` (θ̇_1 and the end-effector part of the normal equations, once
+per step), :func:`finish` (the constraint rows added, solved, projected; the step
+calls it again when joint-speed rows join).
 """
 
 from __future__ import annotations
