@@ -129,7 +129,6 @@ class Planner:
         self._packed: tuple[PlannerSettings, int] | None = None
         self._a_max_set = np.full(robot.n, np.nan)  # per-joint overrides (NaN: default)
         self._record = self.settings_record()
-        self._layouts: dict[int, tuple[np.ndarray, tuple[slice, ...]]] = {}
         self._setup: _StepSetup | None = None
 
     def _arrays_bounded(self) -> np.ndarray:
@@ -276,16 +275,13 @@ class Planner:
         forced; the step only reads it, and it is not flagged read-only, which would
         compile the kernels a second time) and where each of
         :data:`.step.OUTPUT_FIELDS` lies in a step's buffer (``ee_error`` as its position
-        and orientation halves). Made once per length."""
-        layout = self._layouts.get(rows)
-        if layout is None:
-            ends = np.cumsum(output_sizes(self.robot.n, rows)).tolist()
-            slices = list(map(slice, [0, *ends[:-1]], ends))
-            e = OUTPUT_FIELDS.index("ee_error")  # as its position and orientation halves
-            ee = slices[e]
-            slices[e : e + 1] = [slice(ee.start, ee.start + 3), slice(ee.start + 3, ee.stop)]
-            layout = self._layouts[rows] = (np.full(rows, np.nan), tuple(slices))
-        return layout
+        and orientation halves). Kept in :meth:`_step_setup`'s result."""
+        ends = np.cumsum(output_sizes(self.robot.n, rows)).tolist()
+        slices = list(map(slice, [0, *ends[:-1]], ends))
+        e = OUTPUT_FIELDS.index("ee_error")  # as its position and orientation halves
+        ee = slices[e]
+        slices[e : e + 1] = [slice(ee.start, ee.start + 3), slice(ee.start + 3, ee.stop)]
+        return np.full(rows, np.nan), tuple(slices)
 
     def broad_phase_threshold(self) -> float:
         """[m] Pairs nearer than this get an exact distance: a clearance row may act."""

@@ -109,13 +109,13 @@ def lu_solve(A: np.ndarray, B: np.ndarray) -> tuple[np.ndarray, bool]:
 
 
 @kernel
-def cholesky_factor(H: np.ndarray) -> tuple[np.ndarray, bool]:
-    """``(L, ok)``: the lower Cholesky factor of symmetric ``H``, ``H = L Lᵗ``; ``ok`` is
-    False when ``H`` is not positive definite (or holds NaN)."""
+def cholesky_factor(H: np.ndarray, shift: float = 0.0) -> tuple[np.ndarray, bool]:
+    """``(L, ok)``: the lower Cholesky factor of symmetric ``H − shift I``, ``= L Lᵗ``;
+    ``ok`` is False when that matrix is not positive definite (or holds NaN)."""
     n = H.shape[0]
     L = np.zeros((n, n))
     for j in range(n):
-        s = H[j, j]
+        s = H[j, j] - shift
         for p in range(j):
             s -= L[j, p] * L[j, p]
         if not s > 0.0:  # also catches NaN
@@ -315,22 +315,7 @@ def eigenvalues_exceed(G: np.ndarray, floor: float) -> bool:
     ``floor − O(n u ‖G‖)`` (``u`` the unit round-off), and it costs a fraction of a
     spectrum.
     """
-    n = G.shape[0]
-    L = np.empty((n, n))
-    for j in range(n):
-        d = G[j, j] - floor
-        for p in range(j):
-            d -= L[j, p] * L[j, p]
-        if not d > 0.0:  # also catches NaN
-            return False
-        d = math.sqrt(d)
-        L[j, j] = d
-        for i in range(j + 1, n):
-            acc = G[i, j]
-            for p in range(j):
-                acc -= L[i, p] * L[j, p]
-            L[i, j] = acc / d
-    return True
+    return cholesky_factor(G, floor)[1]
 
 
 @kernel
@@ -377,11 +362,11 @@ if INTERPRETED:
         except np.linalg.LinAlgError:
             return B.copy(), False
 
-    def cholesky_factor(H: np.ndarray) -> tuple[np.ndarray, bool]:  # noqa: F811
+    def cholesky_factor(H: np.ndarray, shift: float = 0.0) -> tuple[np.ndarray, bool]:  # noqa: F811
         if not np.isfinite(H).all():
             return np.zeros_like(H), False
         try:
-            return np.linalg.cholesky(H), True
+            return np.linalg.cholesky(H - shift * np.eye(H.shape[0])), True
         except np.linalg.LinAlgError:
             return np.zeros_like(H), False
 
@@ -412,15 +397,6 @@ if INTERPRETED:
             return np.zeros((k, k)), 0.0
         B = A / scale
         return (B @ B.T if A.shape[0] <= A.shape[1] else B.T @ B), scale
-
-    def eigenvalues_exceed(G: np.ndarray, floor: float) -> bool:  # noqa: F811
-        if not np.isfinite(G).all():
-            return False
-        try:
-            np.linalg.cholesky(G - floor * np.eye(G.shape[0]))
-        except np.linalg.LinAlgError:
-            return False
-        return True
 
     def gram_singular_values(A: np.ndarray) -> np.ndarray:  # noqa: F811
         scale = float(np.max(np.abs(A))) if A.size else 0.0

@@ -68,6 +68,28 @@ def add_rows(normal: Normal, J, rate, weight) -> tuple[np.ndarray, np.ndarray]:
 
 
 @kernel
+def plain_normal(problem: Problem, s, attitude_rows: bool) -> Normal:
+    """The task rows' normal equations of a law without priority: the end effector's,
+    after the attitude's when ``attitude_rows``; damped by :func:`ee_damping`."""
+    att, ee = problem.attitude, problem.ee
+    n = problem.ff.P.shape[0]
+    H = np.zeros((n, n))
+    g = np.zeros(n)
+    if attitude_rows:
+        accumulate(H, g, att.J, att.rate, np.ones(att.J.shape[0]))
+    accumulate(H, g, ee.J, ee.rate, np.ones(ee.J.shape[0]))
+    return Normal(np.zeros(0), H, g, ee_damping(problem, s))
+
+
+@kernel
+def solve_plain(problem: Problem, normal: Normal) -> np.ndarray:
+    """θ̇ of :func:`plain_normal`'s least squares with ``problem``'s constraint rows."""
+    c = problem.constraints
+    H, g = add_rows(normal, c.J, c.rate, c.weight)
+    return solve_normal(H, g, normal.lambda2)
+
+
+@kernel
 def damping_sigma(A, k, epsilon, P_perp) -> float:
     """``min(σ_k(A), ε)`` (σ descending, k from 1): all that a variable damping with
     threshold ``ε`` reads of ``A``'s spectrum.

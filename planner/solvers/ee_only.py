@@ -8,25 +8,18 @@ from __future__ import annotations
 import numpy as np
 
 from ..kernels import kernel
-from .common import Normal, Problem, accumulate, add_rows, ee_damping, solve_normal
+from .common import Normal, Problem, plain_normal, solve_plain
 
 
 @kernel
 def prepare(problem: Problem, s) -> Normal:
     """The end-effector rows' normal equations."""
-    ee = problem.ee
-    n = problem.ff.P.shape[0]
-    H = np.zeros((n, n))
-    g = np.zeros(n)
-    accumulate(H, g, ee.J, ee.rate, np.ones(ee.J.shape[0]))
-    return Normal(np.zeros(0), H, g, ee_damping(problem, s))
+    return plain_normal(problem, s, False)
 
 
 @kernel
 def finish(problem: Problem, normal: Normal, s) -> np.ndarray:
-    c = problem.constraints
-    H, g = add_rows(normal, c.J, c.rate, c.weight)
-    return solve_normal(H, g, normal.lambda2)
+    return solve_plain(problem, normal)
 
 
 @kernel
