@@ -175,12 +175,16 @@ class LinkTab:
         p = preset(name)
         return f"Source ({p.round_trip_s:g} s round trip): {p.source}"
 
-    def _show_settings(self) -> None:
+    def _show_settings(self, fields: bool = True) -> None:
+        """The link's settings in the tab; ``fields=False``: the preset and status lines
+        only (after an accepted edit the fields already show it, and writing them back
+        would undo an edit of another field that is arriving meanwhile)."""
         s = self.loop.settings_link
-        self.up.value = round(s.up.delay_s, 3)
-        self.down.value = round(s.down.delay_s, 3)
-        self.jitter.value = round(s.up.jitter_s, 3)
-        self.drop.value = drop_percent(s)
+        if fields:
+            self.up.value = round(s.up.delay_s, 3)
+            self.down.value = round(s.down.delay_s, 3)
+            self.jitter.value = round(s.up.jitter_s, 3)
+            self.drop.value = drop_percent(s)
         name = preset_of(s)
         if self.preset.value != name:
             self.preset.value = name
@@ -194,8 +198,8 @@ class LinkTab:
         handle = self.up if up else self.down
         value = handle.value
         kwargs = {"up_s": value} if up else {"down_s": value}
-        self.gate.command(event, self.loop.set_delays, **kwargs)
-        self._show_settings()  # the accepted value (a refused one reverts)
+        accepted = self.gate.command(event, self.loop.set_delays, **kwargs)
+        self._show_settings(fields=not accepted)  # a refused value reverts
 
     def _on_noise(self, event: Any) -> None:
         """The jitter or drop-rate field: applied to both directions, or refused (the
@@ -208,8 +212,8 @@ class LinkTab:
         def apply() -> None:
             self.loop.set_noise(jitter_s=jitter, drop_rate=check_drop_percent(drop))
 
-        self.gate.command(event, apply)
-        self._show_settings()  # the accepted values (a refused one reverts)
+        accepted = self.gate.command(event, apply)
+        self._show_settings(fields=not accepted)  # a refused value reverts
 
     def _on_preset(self, event: Any) -> None:
         name = self.preset.value
