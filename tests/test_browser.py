@@ -126,6 +126,9 @@ def test_screenshots_frame_the_robot_in_dark_space(
 
 
 PHONE = (390, 844)  # [CSS px] an iPhone 12-14's viewport
+HIDE_NOTIFICATIONS = (
+    ".mantine-Notifications-root, .mantine-Notification-root { display: none !important; }"
+)
 SHEET = '.mantine-Paper-root[style*="position: fixed"][style*="bottom: 0"]'  # viser's sheet
 
 
@@ -188,7 +191,10 @@ def test_phone_layout_shows_the_whole_robot_above_a_compact_panel(
         assert other.get_by_role("tab", name="Loop").bounding_box()["y"] == tab["y"]
 
         top = int(sheet["y"])  # the free band above the sheet
-        dismiss_notifications(other)  # one may have come since
+        # Notifications (top left, the full width on a phone) are not the robot: one
+        # arriving between the two shots below (seen in CI under load) made its banner
+        # count as robot pixels. Hidden in this page for the comparison only.
+        other.add_style_tag(content=HIDE_NOTIFICATIONS)
         with_robot = _settled(other, top)
         urdf.show_visual = False
         without_robot = _settled(other, top)

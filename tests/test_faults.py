@@ -130,6 +130,7 @@ def test_many_clients_leave_the_loop_running_and_memory_flat(space_robot):
             _batch(port, start, BATCH)
         wait_until(lambda: not sandbox.roles.clients, timeout=30, what="all clients gone")
         wait_until(lambda: not websock._client_state_from_id, what="viser client state freed")
+        sandbox.gui.scene.drain_events()  # the drags' and the departures' events handled
         assert not sandbox.gui._role_handles and not sandbox.gui.scene.dragging
         assert not sandbox.server.get_clients()
         gc.collect()

@@ -86,7 +86,10 @@ class Served:
 
     def loop_child(self) -> int:
         """The pid of the compiled loop process (waits for the handover)."""
-        wait_until(lambda: "compiled planner active" in self.log, 60.0, what="the handover")
+        try:
+            wait_until(lambda: "compiled planner active" in self.log, 60.0, what="the handover")
+        except AssertionError as exc:  # the server's log says where it was
+            raise AssertionError(f"{exc}\n{self.log}") from None
 
         def find() -> int | None:
             for pid, cmd in self.processes():

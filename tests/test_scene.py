@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import asyncio
 import inspect
+import threading
 import time
 from concurrent.futures import ThreadPoolExecutor
 from types import SimpleNamespace
@@ -33,10 +34,11 @@ class _Loop:
         self.submitted.append(kwargs["p_world_ee"].copy())
 
 
-def _wired(gizmo, loop: _Loop, ee_target=None, on_ee_edit=None) -> SimpleNamespace:
+def _wired(gizmo, loop: _Loop, ee_target=None, on_ee_edit=None, connected=None) -> SimpleNamespace:
+    connected = {1: None} if connected is None else connected  # viser's get_clients()
     scene = SimpleNamespace(
         dragging={}, stale_drags=set(), on_ee_edit=on_ee_edit, ee_target=ee_target, reverted=[],
-        _events=ThreadPoolExecutor(max_workers=1),
+        _events=ThreadPoolExecutor(max_workers=1), _connected=lambda: connected,
     )  # fmt: skip
     scene.revert_gizmo = scene.reverted.append
     gate = SimpleNamespace(
@@ -66,9 +68,14 @@ class _SlowDragging(dict):
     """``Scene.dragging`` whose first write is slow: the thread handling a drag's start
     preempted (a busy machine) before it records the drag."""
 
+    def __init__(self) -> None:
+        super().__init__()
+        self.entered = threading.Event()
+
     def __setitem__(self, key, value) -> None:
         if not getattr(self, "slowed", False):
             self.slowed = True
+            self.entered.set()
             time.sleep(0.2)
         super().__setitem__(key, value)
 
@@ -95,6 +102,31 @@ def test_a_drags_events_are_handled_in_the_order_they_came():
     assert "ee" not in scene.dragging  # the end was handled after the start
     assert len(loop.submitted) == 4
     np.testing.assert_array_equal(loop.submitted[-1], [2.0, 0.0, 0.0])
+
+
+def test_a_client_that_left_mid_drag_leaves_no_drag_behind():
+    """viser calls the disconnect callbacks from its thread pool while the client's last
+    messages may still be queued: a start handled after ``forget_client`` re-added the
+    drag (seen in CI: 50 clients left, one drag survived). Now a start queued before the
+    forget is cleared by it, and one handled after the client left is ignored."""
+    gizmo, loop = _Gizmo(), _Loop()
+    connected = {1: None}
+    scene = _wired(gizmo, loop, connected=connected)
+    scene.dragging = _SlowDragging()  # the start's handling is slow: the forget comes next
+    callback = gizmo.callbacks[0]
+    asyncio.run(callback(SimpleNamespace(phase="start", client_id=1)))
+    assert scene.dragging.entered.wait(5.0)  # the start is being recorded ...
+    del connected[1]  # ... when viser drops the client and calls the disconnect callbacks
+    Scene.forget_client(scene, 1)
+    _drained(scene)
+    assert scene.dragging.slowed and "ee" not in scene.dragging
+    asyncio.run(callback(SimpleNamespace(phase="start", client_id=1)))  # late: ignored
+    _drained(scene)
+    assert "ee" not in scene.dragging
+    connected[2] = None
+    asyncio.run(callback(SimpleNamespace(phase="start", client_id=2)))  # a present client
+    _drained(scene)
+    assert scene.dragging["ee"] == 2
 
 
 class _EeTarget:

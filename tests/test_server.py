@@ -148,6 +148,7 @@ def test_disconnect_mid_drag_leaves_targets_in_place(sandbox: Sandbox) -> None:
     gui.scene.dragging["ee"] = 42  # drag started ...
     sandbox.loop.update_targets(p_world_ee=goal)  # ... moved the target ...
     gui._on_disconnect(client)  # ... and the browser vanished
+    gui.scene.drain_events()
     assert "ee" not in gui.scene.dragging
     assert 42 not in sandbox.roles.clients
     time.sleep(0.3)

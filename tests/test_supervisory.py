@@ -284,9 +284,18 @@ def test_switching_off_discards_the_pending_target_and_drags_send_again(
     wait_until(lambda: _notified(sandbox, client.client_id, "was discarded, not sent"), 5.0, "told")
     assert not target.supervisory and target.pending is None
     assert (loop.last_sent.id if loop.last_sent else 0) == before
-    client.drag("/targets/ee", [start + (0.0, 0.0, 0.02)])  # continuous: sent at once
-    wait_until(lambda: loop.last_sent is not None and loop.last_sent.id > before, 5.0, "sent")
-    assert np.allclose(loop.last_sent.command.args[0]["p_world_ee"], start + (0.0, 0.0, 0.02))
+    goal = start + (0.0, 0.0, 0.02)
+    client.drag("/targets/ee", [goal])  # continuous: sent at once
+
+    def goal_sent() -> bool:  # (the drag's start sends the gizmo's pose before the update)
+        sent = loop.last_sent
+        return (
+            sent is not None
+            and sent.id > before
+            and np.allclose(sent.command.args[0]["p_world_ee"], goal)
+        )
+
+    wait_until(goal_sent, 5.0, "the dragged pose sent")
     # the gizmo shows the commanded target while it is in flight (not the old telemetry's)
     wait_until(
         lambda: np.allclose(gui.scene.ee_gizmo.position, start + (0.0, 0.0, 0.02), atol=1e-5),

@@ -150,6 +150,7 @@ class Scene:
     def __init__(self, server: viser.ViserServer, robot: RobotModel, snap: Snapshot) -> None:
         s = server.scene
         self.robot = robot
+        self._connected = server.get_clients  # viser drops a client here before its callbacks
         self.dragging: dict[str, int | None] = {}  # gizmo key -> client id
         self.stale_drags: set[str] = set()  # gizmos dragged across a reset: ignored
         self.on_ee_edit: Callable[[], None] | None = None  # called before a driver's ee drag
@@ -257,6 +258,8 @@ class Scene:
         def handle(event: viser.TransformControlsEvent) -> None:
             phase = getattr(event, "phase", "update")
             if phase == "start":
+                if event.client_id is not None and event.client_id not in self._connected():
+                    return  # it left before its drag's start was handled (forget_client)
                 self.dragging[key] = event.client_id
                 self.stale_drags.discard(key)
             elif phase == "end":
@@ -317,10 +320,27 @@ class Scene:
             self.revert_gizmo(key)
 
     def forget_client(self, client_id: int) -> None:
-        """A client left mid-drag: its targets stay where they were; forget the drag."""
-        for key, owner in list(self.dragging.items()):
-            if owner == client_id:
-                self.dragging.pop(key, None)
+        """A client left mid-drag: its targets stay where they were; forget the drag.
+
+        Queued behind the gizmo events already waiting, on the one thread that writes
+        ``dragging``: a start of this client still queued is handled first, and one
+        handled later sees the client gone (viser drops it from its clients before it
+        calls the disconnect callbacks) and is ignored. Done directly, from the
+        disconnect callback's thread, a queued start re-added the drag afterwards."""
+
+        def forget() -> None:
+            for key, owner in list(self.dragging.items()):
+                if owner == client_id:
+                    self.dragging.pop(key, None)
+
+        try:
+            self._events.submit(forget).add_done_callback(_log_failure)
+        except RuntimeError:  # the server has stopped: nothing handles drags any more
+            forget()
+
+    def drain_events(self, timeout: float = 10.0) -> None:
+        """Wait until the gizmo events (and forgotten clients) queued so far are handled."""
+        self._events.submit(lambda: None).result(timeout)
 
     # ------------------------------------------------------------------ posing
 
