@@ -11,8 +11,9 @@ packs the settings, and asks coal for the few distances the compiled code cannot
 from __future__ import annotations
 
 import math
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
+import numba
 import numpy as np
 import pinocchio as pin
 
@@ -82,6 +83,21 @@ def validate_targets(targets: Targets) -> None:
     _validate_targets(targets)
 
 
+def _compiled_entry(dispatcher: Any, args: tuple) -> Any:
+    """The compiled code ``dispatcher`` runs for ``args``' types (the dispatcher itself
+    if it has none).
+
+    A call through numba's dispatcher types every argument first; a struct argument
+    (``tables``, ``work``) takes Python's generic ``typeof`` (~0.7 µs each), about 2 µs of
+    a step in all. :meth:`Planner.step` calls the code directly when the arguments have
+    the types looked up here: its own arrays and structs always do, and ``q`` and the
+    targets are checked (``Targets.kernel_typed``) before each call.
+    """
+    signature = tuple(numba.typeof(a) for a in args)  # as the dispatcher types arguments
+    compiled = dispatcher.overloads.get(signature)
+    return dispatcher if compiled is None else compiled.entry_point
+
+
 def _c(x: object) -> np.ndarray:
     """``x`` as C-contiguous float64 (no copy when it already is): the kernels are
     compiled for that layout; another would compile a second version."""
@@ -130,6 +146,7 @@ class Planner:
         self._a_max_set = np.full(robot.n, np.nan)  # per-joint overrides (NaN: default)
         self._record = self.settings_record()
         self._setup: _StepSetup | None = None
+        self._entry: Any = None  # the step's compiled code for its argument types
 
     def _arrays_bounded(self) -> np.ndarray:
         return np.array([i for i, j in enumerate(self.robot.joints) if j.bounded], dtype=int)
@@ -243,10 +260,14 @@ class Planner:
             targets.dtheta_ref, override, float(dt),
         )  # fmt: skip
         # one compiled call measures and plans, unless pairs need coal (or interpreted)
-        pending, scalars = (1, None) if INTERPRETED else measure_and_plan_into(False, *args)
+        typed = q.ndim == 1 and getattr(targets, "kernel_typed", False)
+        call = self._entry if typed and self._entry is not None else measure_and_plan_into
+        pending, scalars = (1, None) if INTERPRETED else call(False, *args)
         if pending:
             self._complete_measure(q, center, radius)
-            _, scalars = measure_and_plan_into(True, *args)
+            _, scalars = call(True, *args)
+        if typed and self._entry is None and not INTERPRETED:
+            self._entry = _compiled_entry(measure_and_plan_into, (False, *args))
         residual, engaged, exact, out_of_reach = scalars
         # positional: a NamedTuple built from 16 keywords costs 2 µs, positionally 0.5 µs
         (dtheta, omega, omega_cmd, att_error, p_error, r_error, margin, activation, p_ee, R_ee,
@@ -264,6 +285,7 @@ class Planner:
         if setup is None or setup.settings is not s or setup.revision != s.revision:
             names, kinds = self.report_labels()
             override, slices = self._layout(len(names))
+            self._entry = None  # the settings record is new: its type is looked up again
             setup = self._setup = _StepSetup(
                 s, s.revision, s.solver, self.settings_record(), names, kinds, override,
                 slices, slices[-1].stop, self.broad_phase_threshold(),

@@ -25,15 +25,23 @@ RANGE_TOL = 1e-9  # [rad or m] a bound this far outside the URDF's is rounding, 
 
 
 def _as_float_array(value: object) -> object:
-    """``value`` as a C-contiguous float64 array if it holds real numbers; else as given
-    (for :func:`validate_targets` to refuse by name)."""
+    """``value`` as a writable C-contiguous float64 array if it holds real numbers (no
+    copy when it already is one); else as given (for :func:`validate_targets` to refuse
+    by name)."""
     try:
         array = np.asarray(value)
     except (TypeError, ValueError):  # e.g. ragged
         return value
     if array.dtype.kind not in "fiub":
         return value
-    return np.ascontiguousarray(array, dtype=np.float64)
+    array = np.ascontiguousarray(array, dtype=np.float64)
+    return array if array.flags.writeable and array.flags.aligned else array.copy()
+
+
+_TARGET_NDIM = {  # Targets' array fields and their dimensions in the compiled step
+    "p_world_ee": 1, "R_world_ee": 2, "R_world_base": 2, "omega_ref_world": 1,
+    "v_ref_world_ee": 1, "obstacle_center": 1, "theta_ref": 1, "dtheta_ref": 1,
+}  # fmt: skip
 
 
 @dataclass
@@ -52,12 +60,27 @@ class Targets:
     dtheta_ref: np.ndarray = field(default_factory=lambda: np.zeros(0))  # [rad/s]
 
     def __setattr__(self, name: str, value: object) -> None:
-        """The arrays are kept C-contiguous float64 (no copy when they are already): the
-        step hands them to compiled code as they are, and another layout would compile
-        it a second time."""
+        """The arrays are kept writable C-contiguous float64 (no copy when they are
+        already): the step hands them to compiled code as they are, and another layout
+        would compile it a second time. Fields that are not such an array of their
+        field's dimension (left for :func:`validate_targets` to refuse) are noted: see
+        :attr:`kernel_typed`."""
         if name != "obstacle_radius":
             value = _as_float_array(value)
+        if name in _TARGET_NDIM:
+            untyped: frozenset[str] = self.__dict__.get("_untyped", frozenset())
+            if isinstance(value, np.ndarray) and value.ndim == _TARGET_NDIM[name]:
+                untyped = untyped - {name}
+            else:
+                untyped = untyped | {name}
+            object.__setattr__(self, "_untyped", untyped)  # replaced, not changed: a copy's own
         object.__setattr__(self, name, value)
+
+    @property
+    def kernel_typed(self) -> bool:
+        """Every array field is a float64 array of its dimension (C-contiguous, writable):
+        the types the compiled step was compiled for, whatever the shapes."""
+        return self.__dict__.get("_untyped") == frozenset()
 
     def copy(self) -> Targets:
         return Targets(

@@ -98,3 +98,89 @@ def test_results_of_two_steps_do_not_share_memory(space_robot):
 def test_buffer_layout_names_every_output():
     assert len(OUTPUT_FIELDS) == len(output_sizes(7, 4))
     assert sum(output_sizes(7, 4)) == 5 * 7 + 27 + 2 * 4
+
+
+def _run(planner: Planner, robot, steps: int = 40) -> np.ndarray:
+    """The commands of a closed-loop reach from home (joint4 in its buffer)."""
+    from space_teleop.planner.simulator import Simulator
+
+    sim, q = Simulator(robot), robot.q_home()
+    planner.set_joint_range(3, robot.theta(q)[3] - 0.08, robot.upper[3])
+    targets = planner.default_targets(q)
+    targets.p_world_ee = targets.p_world_ee + np.array([0.1, 0.05, 0.0])
+    out = []
+    for _ in range(steps):
+        result = planner.step(q, targets, 1e-3)
+        out.append(result.dtheta)
+        q = sim.step(q, result.dtheta, 1e-3)
+    return np.array(out)
+
+
+@pytest.mark.skipif(INTERPRETED, reason="the compiled entry exists only compiled")
+def test_the_compiled_entry_gives_what_the_dispatcher_gives(space_robot, monkeypatch):
+    """After its first step a planner calls the step's compiled code directly (numba's
+    dispatcher typed all 18 arguments each call); the commands are bit for bit those of
+    calls through the dispatcher, and a change of settings looks the entry up again."""
+    import space_teleop.planner.planner as planner_module
+
+    direct = Planner(space_robot)
+    commands = _run(direct, space_robot)
+    assert direct._entry not in (None, step_module.measure_and_plan_into)
+    with monkeypatch.context() as m:
+        m.setattr(planner_module, "_compiled_entry", lambda dispatcher, args: dispatcher)
+        dispatched = Planner(space_robot)
+        np.testing.assert_array_equal(_run(dispatched, space_robot), commands)
+        assert dispatched._entry is step_module.measure_and_plan_into
+    direct.settings.solver = "rns-strict"  # a new revision: a new settings record
+    direct._step_setup()
+    assert direct._entry is None  # looked up at the next step
+
+
+@pytest.mark.skipif(INTERPRETED, reason="the compiled entry exists only compiled")
+def test_targets_not_of_the_compiled_types_go_through_the_dispatcher(space_robot):
+    """The entry unboxes arguments without checking their types: anything else than a
+    ``Targets`` whose arrays have their fields' dimensions goes through the dispatcher
+    (which types it, and refuses or compiles)."""
+    from types import SimpleNamespace
+
+    planner = Planner(space_robot)
+    q = space_robot.q_home()
+    targets = planner.default_targets(q)
+    planner.step(q, targets, 1e-3)
+
+    def refuse(*args):
+        raise AssertionError("the compiled entry was called")
+
+    planner._entry = refuse
+    duck = SimpleNamespace(**{name: getattr(targets, name) for name in vars(targets)})
+    assert planner.step(q, duck, 1e-3).dtheta.shape == (space_robot.n,)
+    with pytest.raises(AssertionError, match="the compiled entry was called"):
+        planner.step(q, targets, 1e-3)
+
+
+def test_targets_note_which_arrays_have_the_compiled_types():
+    """``Targets.kernel_typed``: every array field is float64 of its field's dimension;
+    an array that is read-only is copied (the compiled step takes writable arrays; a
+    read-only one would compile it a second time); a copy keeps its own note."""
+    import copy
+
+    from space_teleop.planner.types import Targets
+
+    t = Targets(p_world_ee=np.zeros(3), R_world_ee=np.eye(3), R_world_base=np.eye(3))
+    assert t.kernel_typed
+    t.R_world_base = np.eye(3).ravel()  # 9 numbers, one dimension: not the field's
+    assert not t.kernel_typed
+    u = copy.copy(t)
+    u.R_world_base = np.eye(3)
+    assert u.kernel_typed and not t.kernel_typed
+    t.R_world_base = np.eye(3, dtype=np.float32)
+    assert t.kernel_typed and t.R_world_base.dtype == np.float64
+    t.p_world_ee = ["x", "y", "z"]  # kept as given, for validate_targets to refuse
+    assert not t.kernel_typed and t.p_world_ee == ["x", "y", "z"]
+    frozen = np.zeros(3)
+    frozen.flags.writeable = False
+    t.p_world_ee = frozen
+    assert t.kernel_typed and t.p_world_ee.flags.writeable and t.p_world_ee is not frozen
+    mine = np.zeros(3)
+    t.obstacle_center = mine
+    assert t.obstacle_center is mine  # no copy when it already has the compiled type
