@@ -127,8 +127,9 @@ def _clip(x, box: SpeedBox):
 @kernel
 def _columns(J, idx):
     out = np.empty((J.shape[0], idx.shape[0]))
-    for c in range(idx.shape[0]):
-        out[:, c] = J[:, idx[c]]
+    for r in range(J.shape[0]):  # element by element: a column view costs two refcounts
+        for c in range(idx.shape[0]):
+            out[r, c] = J[r, idx[c]]
     return out
 
 

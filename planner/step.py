@@ -216,7 +216,7 @@ def output_sizes(n: int, rows: int) -> tuple[int, ...]:
     return (n, 3, 3, 3, 6, rows, rows, 3, 9, n, 3 * n)
 
 
-@kernel
+@inline_kernel
 def _put(buffer, at, values) -> int:
     for i in range(values.shape[0]):
         buffer[at + i] = values[i]

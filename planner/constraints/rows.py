@@ -14,7 +14,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from ..kernels import kernel
+from ..kernels import inline_kernel, kernel
 from . import clearance, joint_position, joint_velocity
 from .activation import raised_cosine
 
@@ -71,7 +71,7 @@ def smoothstep(x: float) -> float:
     return x * x * (3.0 - 2.0 * x)
 
 
-@kernel
+@inline_kernel
 def _row(t, S, K, witness, s, k: int, joint: bool, n: int) -> np.ndarray:
     if joint:
         return joint_position.compute_jacobian(t.bounded, n, k)
@@ -105,12 +105,13 @@ def position_rows(
     rate = np.empty(m)
     weight = np.empty(m)
     r = 0
+    h_joint, h_pair, c_joint, c_pair = joints.h, pairs.h, joints.margin, pairs.margin
     for k in range(m):
         joint = k < m_j
-        h = joints.h[k] if joint else pairs.h[k - m_j]
+        h = h_joint[k] if joint else h_pair[k - m_j]
         if h <= 0.0:
             continue
-        c = joints.margin[k] if joint else pairs.margin[k - m_j]
+        c = c_joint[k] if joint else c_pair[k - m_j]
         b = s.joint_limit_buffer if joint else s.clearance_buffer
         row = _row(t, S, K, witness, s, k if joint else k - m_j, joint, n)
         if s.damper_rows:

@@ -14,7 +14,7 @@ import math
 
 import numpy as np
 
-from . import kernel
+from . import inline_kernel, kernel
 from .gjk import SHAPE_BOX, SHAPE_CAPSULE, SHAPE_CYLINDER, SHAPE_OTHER, SHAPE_SPHERE, gjk_distance
 
 GJK_TOLERANCE = 1e-10  # [m] duality gap at which GJK stops (coal's is set to the same)
@@ -138,7 +138,7 @@ def _segment_box(
     return best - (hi - lo)
 
 
-@kernel
+@inline_kernel
 def sphere_distance(
     c: np.ndarray,
     radius: float,

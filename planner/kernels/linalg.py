@@ -23,12 +23,12 @@ import math
 
 import numpy as np
 
-from . import INTERPRETED, kernel
+from . import INTERPRETED, inline_kernel, kernel
 
 JACOBI_SWEEPS = 60  # one-sided Jacobi converges quadratically: < 10 sweeps in practice
 
 
-@kernel
+@inline_kernel
 def matmul(A: np.ndarray, B: np.ndarray) -> np.ndarray:
     """``A B`` by plain loops (any layout; the sizes here are below BLAS's break-even)."""
     m, k = A.shape
@@ -43,7 +43,7 @@ def matmul(A: np.ndarray, B: np.ndarray) -> np.ndarray:
     return C
 
 
-@kernel
+@inline_kernel
 def matvec(A: np.ndarray, x: np.ndarray) -> np.ndarray:
     """``A x``."""
     m, k = A.shape
@@ -56,7 +56,7 @@ def matvec(A: np.ndarray, x: np.ndarray) -> np.ndarray:
     return y
 
 
-@kernel
+@inline_kernel
 def tmatvec(A: np.ndarray, x: np.ndarray) -> np.ndarray:
     """``Aᵗ x``."""
     m, k = A.shape
