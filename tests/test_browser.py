@@ -191,23 +191,28 @@ def test_phone_layout_shows_the_whole_robot_above_a_compact_panel(
         assert other.get_by_role("tab", name="Loop").bounding_box()["y"] == tab["y"]
 
         top = int(sheet["y"])  # the free band above the sheet
-        # Notifications (top left, the full width on a phone) are not the robot: one
-        # arriving between the two shots below (seen in CI under load) made its banner
-        # count as robot pixels. Hidden in this page for the comparison only.
+        # Only the robot may differ between the two shots: notifications are hidden in
+        # this page, and the loop is paused so that nothing moves meanwhile (in CI a
+        # running step moved the obstacle's label, at the screen's right edge, between
+        # the shots, and counted it as robot pixels: box (3, 1, 389, 524)).
         other.add_style_tag(content=HIDE_NOTIFICATIONS)
+        sandbox.loop.pause()
         with_robot = _settled(other, top)
         urdf.show_visual = False
         without_robot = _settled(other, top)
     finally:
         urdf.show_visual = True
+        sandbox.loop.resume()
         other.close()
     # Above the sheet (its text changes meanwhile): a robot running under the sheet
     # would reach the band's bottom edge.
     robot = np.abs(_image(with_robot) - _image(without_robot)).max(axis=2)[:top] > 40
-    rows, cols = np.nonzero(robot)
     (tmp_path / "with.png").write_bytes(with_robot)
     (tmp_path / "without.png").write_bytes(without_robot)
-    assert rows.size > 3000, f"only {rows.size} pixels changed when the robot was hidden"
+    assert robot.sum() > 3000, f"only {robot.sum()} pixels changed when the robot was hidden"
+    # the robot's extent: rows and columns with at least 4 changed pixels (isolated
+    # pixels, a star's, differed between two shots of the same sky in CI)
+    rows, cols = np.nonzero(robot.sum(axis=1) >= 4)[0], np.nonzero(robot.sum(axis=0) >= 4)[0]
     y0, y1, x0, x1 = rows.min(), rows.max(), cols.min(), cols.max()
     box = (int(x0), int(y0), int(x1), int(y1))
     where = f"({tmp_path})"

@@ -6,7 +6,9 @@
   (:mod:`.simulate`);
 - ``soak``: long random runs of the loop, checked at every step (:mod:`.soak`);
 - ``server``: ``serve``'s time to the first page (warm or ``--cold`` cache), to the
-  compiled planner, a websocket flood and the stop (:mod:`.server`).
+  compiled planner, a websocket flood and the stop (:mod:`.server`);
+- ``paired``: the step against other checkouts' (a ``git worktree`` of an older commit),
+  timed in turns so that the host's drift cancels (:mod:`.paired`).
 
 Each target module has ``add_arguments(parser)`` and ``run(args) -> int``.
 """
@@ -24,6 +26,7 @@ TARGETS: dict[str, tuple[str, str]] = {
     "simulate": ("space_teleop.app.bench.simulate", "headless throughput of simulate"),
     "soak": ("space_teleop.app.bench.soak", "long random runs of the loop, checked every step"),
     "server": ("space_teleop.app.bench.server", "serve: first page, compiled path, flood, stop"),
+    "paired": ("space_teleop.app.bench.paired", "this step against other checkouts', in turns"),
 }
 DEFAULT_TARGET = "planner"
 
@@ -41,4 +44,6 @@ def with_default_target(args: list[str]) -> list[str]:
 
 
 def run(args: argparse.Namespace) -> int:  # pragma: no cover - a target always sets _run
-    raise SystemExit("space-teleop bench: name a target (planner, loop, simulate, soak, server)")
+    raise SystemExit(
+        "space-teleop bench: name a target (planner, loop, simulate, soak, server, paired)"
+    )
