@@ -116,27 +116,30 @@ def _run(planner: Planner, robot, steps: int = 40) -> np.ndarray:
     return np.array(out)
 
 
-@pytest.mark.skipif(INTERPRETED, reason="the compiled entry exists only compiled")
 def test_the_compiled_entry_gives_what_the_dispatcher_gives(space_robot, monkeypatch):
     """After its first step a planner calls the step's compiled code directly (numba's
     dispatcher typed all 18 arguments each call); the commands are bit for bit those of
-    calls through the dispatcher, and a change of settings looks the entry up again."""
+    calls through the dispatcher, and a change of settings looks the entry up again.
+    Interpreted, there is no compiled code: no entry is looked up, the law runs as is."""
     import space_teleop.planner.planner as planner_module
 
     direct = Planner(space_robot)
     commands = _run(direct, space_robot)
-    assert direct._entry not in (None, step_module.measure_and_plan_into)
+    if INTERPRETED:
+        assert direct._entry is None
+    else:
+        assert direct._entry not in (None, step_module.measure_and_plan_into)
     with monkeypatch.context() as m:
         m.setattr(planner_module, "_compiled_entry", lambda dispatcher, args: dispatcher)
         dispatched = Planner(space_robot)
         np.testing.assert_array_equal(_run(dispatched, space_robot), commands)
-        assert dispatched._entry is step_module.measure_and_plan_into
+        expected = None if INTERPRETED else step_module.measure_and_plan_into
+        assert dispatched._entry is expected
     direct.settings.solver = "rns-strict"  # a new revision: a new settings record
     direct._step_setup()
     assert direct._entry is None  # looked up at the next step
 
 
-@pytest.mark.skipif(INTERPRETED, reason="the compiled entry exists only compiled")
 def test_targets_not_of_the_compiled_types_go_through_the_dispatcher(space_robot):
     """The entry unboxes arguments without checking their types: anything else than a
     ``Targets`` whose arrays have their fields' dimensions goes through the dispatcher
