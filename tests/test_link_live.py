@@ -67,11 +67,18 @@ def loop_of(sb: Sandbox) -> LinkedLoop:
     return sb.loop
 
 
-def settle(sb: Sandbox) -> None:
-    """Nothing in flight and the telemetry at rest (the previous test's commands done)."""
+MOVED = 2e-5  # [rad] a joint this far from where it was shown has moved
+AT_REST = 2e-6  # [rad/s] the telemetry robot at rest: < MOVED / 10 of drift in 1 round trip
+
+
+def settle(sb: Sandbox, at_rest: float = 1e-4) -> None:
+    """Nothing in flight and the telemetry robot's joints slower than ``at_rest``
+    [rad/s] (the previous test's commands done)."""
     loop = loop_of(sb)
     wait_for(lambda: not loop.in_flight(), 10.0, "no command in flight")
-    wait_for(lambda: np.abs(loop.snapshot.dtheta).max() < 1e-4, 30.0, "the telemetry robot at rest")
+    wait_for(
+        lambda: np.abs(loop.snapshot.dtheta).max() < at_rest, 30.0, "the telemetry robot at rest"
+    )
 
 
 ATTEMPTS = 5  # wall-clock timing on a shared 2-core machine: the best of five runs
@@ -81,7 +88,9 @@ def _reach_down(sandbox: Sandbox, dz: float):
     """Set a target ``dz`` [m] away; (wall times [s] the phantom and the telemetry robot
     first moved, the command sent, the target)."""
     loop, tab = loop_of(sandbox), sandbox.gui.link
-    settle(sandbox)
+    # Still to within AT_REST: a robot still converging on the last target (1e-4 rad/s
+    # moves a joint 2e-4 rad in a round trip) "moved" 12 ms after the entry in a CI run.
+    settle(sandbox, AT_REST)
     loop.received_log.clear()
     loop.record = True
     q_shown, q_phantom = loop.snapshot.q.copy(), tab.phantom.q.copy()
@@ -94,9 +103,9 @@ def _reach_down(sandbox: Sandbox, dz: float):
 
     def watch() -> bool:
         now = time.monotonic() - t0
-        if "phantom" not in moved and np.abs(tab.phantom.q[7:] - q_phantom[7:]).max() > 1e-6:
+        if "phantom" not in moved and np.abs(tab.phantom.q[7:] - q_phantom[7:]).max() > MOVED:
             moved["phantom"] = now
-        if "telemetry" not in moved and np.abs(loop.snapshot.q[7:] - q_shown[7:]).max() > 1e-6:
+        if "telemetry" not in moved and np.abs(loop.snapshot.q[7:] - q_shown[7:]).max() > MOVED:
             moved["telemetry"] = now
         return len(moved) == 2
 

@@ -332,6 +332,12 @@ class LoopProcess(LoopCommands):
                 self._standby = None
                 self._compile_done = time.monotonic() - (self._compile_started or 0.0)
                 first = standby
+                log.info(  # the line a handover logs: the same news, sooner
+                    "compiled planner active after %.1f s (cached kernels, no handover); "
+                    "loop at %.0f Hz",
+                    self._compile_done,
+                    standby.rate,
+                )
             if first.ready.is_set():
                 break
             if not first.alive:
