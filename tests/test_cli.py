@@ -63,8 +63,10 @@ def test_bench_json_lists_every_solver(tmp_path):
 
 
 def test_every_subpackage_is_packaged():
-    """pyproject's explicit package list names every folder with an __init__.py (a
-    missing one installs fine and fails only on import, in a non-editable install)."""
+    """pyproject's explicit package list names every folder that holds code (an
+    __init__.py) or data (the robot's URDF and meshes): a missing code folder installs
+    fine and fails only on import, in a non-editable install; a data folder missing
+    from the list made setuptools print ~40 lines of warnings per folder at install."""
     import re
 
     root = Path(__file__).resolve().parents[1]
@@ -74,9 +76,10 @@ def test_every_subpackage_is_packaged():
     listed = set(re.findall(r'"([^"]+)"', block.group(1)))
     found = set()
     for top in ("app", "planner", "urdf"):
-        for init in (root / top).rglob("__init__.py"):
-            rel = init.parent.relative_to(root / top).parts
-            found.add(".".join(("space_teleop", top, *rel)))
+        for path in (root / top).rglob("*"):
+            if path.is_file() and "__pycache__" not in path.parts:
+                rel = path.parent.relative_to(root / top).parts
+                found.add(".".join(("space_teleop", top, *rel)))
     assert found == listed
 
 
