@@ -11,7 +11,7 @@ from types import SimpleNamespace
 
 import numpy as np
 
-from space_teleop.app.sandbox.scene import Scene
+from space_teleop.app.sandbox.scene import QueuedUpdates, Scene
 
 
 class _Gizmo:
@@ -39,6 +39,7 @@ def _wired(gizmo, loop: _Loop, ee_target=None, on_ee_edit=None, connected=None) 
     scene = SimpleNamespace(
         dragging={}, stale_drags=set(), on_ee_edit=on_ee_edit, ee_target=ee_target, reverted=[],
         _events=ThreadPoolExecutor(max_workers=1), _connected=lambda: connected,
+        _updates=QueuedUpdates(),
     )  # fmt: skip
     scene.revert_gizmo = scene.reverted.append
     gate = SimpleNamespace(
@@ -100,8 +101,41 @@ def test_a_drags_events_are_handled_in_the_order_they_came():
     _drained(scene)
     assert scene.dragging.slowed
     assert "ee" not in scene.dragging  # the end was handled after the start
-    assert len(loop.submitted) == 4
+    # start, the second update, end: the first update was still queued behind the slow
+    # start when the second came, and would have sent the same (newest) gizmo pose
+    assert len(loop.submitted) == 3
     np.testing.assert_array_equal(loop.submitted[-1], [2.0, 0.0, 0.0])
+
+
+def test_a_flood_of_updates_sends_the_newest_pose_once_per_batch():
+    """A client sending updates faster than they are handled: each update reads the
+    gizmo's pose as viser last set it, so one with a newer update of the same drag
+    queued behind it is skipped (5 000 updates/s from one client had the scene's thread
+    submit every one, 10 ms each, and starved every watcher's frames). Another client's
+    updates and a drag's start and end are never skipped."""
+    gizmo, loop = _Gizmo(), _Loop()
+    scene = _wired(gizmo, loop)
+    gate = threading.Event()
+    scene._events.submit(gate.wait, 5.0)  # the scene's thread busy: events queue up
+    callback = gizmo.callbacks[0]
+    asyncio.run(callback(SimpleNamespace(phase="start", client_id=1)))
+    for k in range(200):
+        gizmo.position = np.array([1.0 + 1e-3 * k, 0.0, 0.0])
+        asyncio.run(callback(SimpleNamespace(phase="update", client_id=1)))
+    asyncio.run(callback(SimpleNamespace(phase="update", client_id=2)))  # another client
+    asyncio.run(callback(SimpleNamespace(phase="end", client_id=1)))
+    gate.set()
+    _drained(scene)
+    # start, client 1's newest update, client 2's update, end (each reads the pose then)
+    assert len(loop.submitted) == 4
+    for submitted in loop.submitted:
+        np.testing.assert_array_equal(submitted, [1.199, 0.0, 0.0])
+    # nothing left counted: the next update is handled at once
+    gizmo.position = np.array([1.3, 0.0, 0.0])
+    asyncio.run(callback(SimpleNamespace(phase="update", client_id=1)))
+    _drained(scene)
+    assert len(loop.submitted) == 5
+    np.testing.assert_array_equal(loop.submitted[-1], [1.3, 0.0, 0.0])
 
 
 def test_a_client_that_left_mid_drag_leaves_no_drag_behind():

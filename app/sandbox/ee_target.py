@@ -24,7 +24,6 @@ from __future__ import annotations
 
 import threading
 import time
-from collections import deque
 from typing import Any, NamedTuple
 
 import numpy as np
@@ -50,11 +49,40 @@ class SentTarget(NamedTuple):
     wall_s: float  # [s, time.monotonic] when it was sent
 
 
-def _same(a: EePose, b: EePose) -> bool:
-    return bool(
-        np.allclose(a.p_world_ee, b.p_world_ee, rtol=0.0, atol=1e-9)
-        and np.allclose(a.R_world_ee, b.R_world_ee, rtol=0.0, atol=1e-9)
-    )
+class Series:
+    """The targets of a quick series (without a link): the loop's target before it,
+    then each one sent, the last :data:`CHAIN` in all. :meth:`shows_earlier` asks
+    whether a pose is one of them but the newest, in one array comparison (a flood of
+    drags keeps the series full: 512 ``allclose`` calls per update took ~10 ms)."""
+
+    def __init__(self, size: int = CHAIN) -> None:
+        self._p = np.empty((size - 1, 3))  # ring of the earlier ones (order not needed)
+        self._R = np.empty((size - 1, 3, 3))
+        self._count = 0
+        self._next = 0
+        self.newest: EePose | None = None
+
+    def __len__(self) -> int:
+        return self._count + (self.newest is not None)
+
+    def clear(self) -> None:
+        self._count, self._next, self.newest = 0, 0, None
+
+    def append(self, pose: EePose) -> None:
+        if self.newest is not None:
+            self._p[self._next], self._R[self._next] = self.newest
+            self._next = (self._next + 1) % len(self._p)
+            self._count = min(self._count + 1, len(self._p))
+        self.newest = pose
+
+    def shows_earlier(self, pose: EePose) -> bool:
+        """``pose`` equals (to 1e-9) one of the series but the newest."""
+        n = self._count
+        if n == 0:
+            return False
+        p_same = np.all(np.abs(self._p[:n] - pose.p_world_ee) <= 1e-9, axis=1)
+        R_same = np.all(np.abs(self._R[:n] - pose.R_world_ee) <= 1e-9, axis=(1, 2))
+        return bool(np.any(p_same & R_same))
 
 
 def _pose(p_world_ee: Any, R_world_ee: Any) -> EePose:
@@ -76,7 +104,7 @@ class EeTarget:
         self.last_send: SentTarget | None = None  # the last one Send put on the uplink
         # Without a link: the loop's target before a quick series of sends, then each one
         # sent (the loop may show any of them until it shows the last).
-        self._chain: deque[EePose] = deque(maxlen=CHAIN)
+        self._chain = Series(CHAIN)
         self.sends = 0  # Send presses that put a target on the uplink
 
     # ------------------------------------------------------------------ reading
@@ -102,7 +130,7 @@ class EeTarget:
         # Without a link: the loop shows the targets in order; until it shows the last
         # one sent it shows the target before the first of a quick series or one of the
         # series. Anything else (a reset, a preset, another caller) overrides ours.
-        on_the_way = any(_same(shown, pose) for pose in list(self._chain)[:-1])
+        on_the_way = self._chain.shows_earlier(shown)
         if on_the_way and time.monotonic() - sent.wall_s < CONFIRM_S:
             return True
         self.last = None  # shown (or overridden, or never will be): the loop's targets rule

@@ -9,6 +9,7 @@ gizmos' drags become loop commands through the :class:`~.gate.ClientGate`.
 from __future__ import annotations
 
 import logging
+import threading
 import time
 from collections.abc import Callable
 from concurrent.futures import Future, ThreadPoolExecutor
@@ -138,6 +139,41 @@ def base_wxyz(q: np.ndarray) -> np.ndarray:
     return np.array([q[6], q[3], q[4], q[5]])  # pinocchio stores (x, y, z, w)
 
 
+class QueuedUpdates:
+    """Counts the gizmo update events queued and not yet handled, per gizmo and client:
+    an update with a newer one of the same drag behind it is superseded. Starts and ends
+    are never counted (a drag's bookkeeping needs each)."""
+
+    def __init__(self) -> None:
+        self._lock = threading.Lock()
+        self._waiting: dict[tuple[str, int | None], int] = {}
+
+    @staticmethod
+    def _is_update(event: Any) -> bool:
+        return getattr(event, "phase", "update") == "update"
+
+    def queued(self, key: str, event: Any) -> None:
+        """An event was queued (viser's event loop)."""
+        if self._is_update(event):
+            token = (key, event.client_id)
+            with self._lock:
+                self._waiting[token] = self._waiting.get(token, 0) + 1
+
+    def superseded(self, key: str, event: Any) -> bool:
+        """The event is being handled (the worker): True if it is an update with a newer
+        update of the same gizmo from the same client still queued."""
+        if not self._is_update(event):
+            return False
+        token = (key, event.client_id)
+        with self._lock:
+            left = self._waiting.get(token, 1) - 1
+            if left > 0:
+                self._waiting[token] = left
+            else:
+                self._waiting.pop(token, None)
+        return left > 0
+
+
 def _log_failure(future: Future) -> None:
     if not future.cancelled() and future.exception() is not None:
         exc = future.exception()
@@ -156,6 +192,7 @@ class Scene:
         self.on_ee_edit: Callable[[], None] | None = None  # called before a driver's ee drag
         # The gizmos' events, handled one at a time in the order they arrived (_wire).
         self._events = ThreadPoolExecutor(max_workers=1, thread_name_prefix="gizmo-events")
+        self._updates = QueuedUpdates()
         # The end-effector target's router (.ee_target.EeTarget): drags go to its move(),
         # the gizmo shows its shown() pose; None: straight to the loop, the loop's targets.
         self.ee_target: Any = None
@@ -251,12 +288,19 @@ class Scene:
         # drag left in `dragging`, or an older pose submitted last). An async callback runs
         # in viser's event loop, in the order the messages came; it only queues the event
         # on the scene's one worker thread, which handles them in that order.
+        # An update reads the gizmo's pose when it is handled (viser has set it from the
+        # newest message by then), so one behind a newer update of the same client's drag
+        # would submit the same pose again: it is skipped. A flood of updates then costs
+        # one submit per handled batch, not one per message (5 000/s starved the watchers).
         @gizmo.on_update
         async def _(event: viser.TransformControlsEvent) -> None:
+            self._updates.queued(key, event)
             self._events.submit(handle, event).add_done_callback(_log_failure)
 
         def handle(event: viser.TransformControlsEvent) -> None:
             phase = getattr(event, "phase", "update")
+            if self._updates.superseded(key, event):
+                return
             if phase == "start":
                 if event.client_id is not None and event.client_id not in self._connected():
                     return  # it left before its drag's start was handled (forget_client)
