@@ -211,3 +211,23 @@ def test_cli_port_in_use_is_one_line(sandbox: Sandbox) -> None:
     lines = [line for line in proc.stderr.splitlines() if line.strip()]
     assert lines[-1].startswith("space-teleop: error: port") and "already in use" in lines[-1]
     assert "Traceback" not in proc.stderr
+
+
+def test_stopping_the_resource_tracker_with_queues_alive_is_quiet() -> None:
+    """``serve`` stops multiprocessing's resource tracker after the sandbox; a loop
+    child's queue still referenced then kept its semaphores registered: the tracker
+    unlinked them as leaked and their finalizers failed at exit (tracebacks in a CI
+    run's SIGTERM-group stop). Forced here: a queue alive across the stop."""
+    import subprocess
+    import sys
+
+    code = (
+        "import multiprocessing as mp\n"
+        "from space_teleop.app.sandbox.server import stop_resource_tracker\n"
+        "q = mp.get_context('spawn').Queue()\n"
+        "stop_resource_tracker()\n"
+        "print('stopped')\n"
+    )
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
+    assert proc.returncode == 0 and proc.stdout.strip() == "stopped", proc.stderr
+    assert "Traceback" not in proc.stderr and "leaked" not in proc.stderr, proc.stderr

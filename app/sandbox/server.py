@@ -261,16 +261,26 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def stop_resource_tracker() -> None:
     """Stop multiprocessing's resource tracker now and reap it (it would outlive us as
-    an orphan for a moment otherwise); private API, skipped where it is missing."""
-    from multiprocessing import resource_tracker
+    an orphan for a moment otherwise); private API, skipped where it is missing.
+
+    multiprocessing's exit finalizers run first, as they would at exit (its
+    ``_exit_function``): a loop child's queue still referenced here keeps semaphores
+    registered, which the stopped tracker unlinks as "leaked"; their finalizers then
+    failed at exit (a FileNotFoundError traceback each, in CI) and started a second
+    tracker to unregister them (a KeyError traceback)."""
+    from multiprocessing import resource_tracker, util
 
     tracker = getattr(resource_tracker, "_resource_tracker", None)
     stop = getattr(tracker, "_stop", None)
-    if stop is not None:
-        try:
-            stop()
-        except Exception as exc:  # never let the clean-up fail the stop
-            log.debug("resource tracker stop failed: %r", exc)
+    if stop is None:
+        return
+    try:
+        run_finalizers = getattr(util, "_run_finalizers", None)
+        if run_finalizers is not None:
+            run_finalizers(0)  # exit priority >= 0: semaphores unlinked and unregistered
+        stop()
+    except Exception as exc:  # never let the clean-up fail the stop
+        log.debug("resource tracker stop failed: %r", exc)
 
 
 def _raise_stop(signum: int, frame: FrameType | None) -> None:
