@@ -330,14 +330,8 @@ class LoopProcess(LoopCommands):
             if standby is not None and standby.ready.is_set():  # warm cache: compiled wins
                 first.stop()
                 self._standby = None
-                self._compile_done = time.monotonic() - (self._compile_started or 0.0)
                 first = standby
-                log.info(  # the line a handover logs: the same news, sooner
-                    "compiled planner active after %.1f s (cached kernels, no handover); "
-                    "loop at %.0f Hz",
-                    self._compile_done,
-                    standby.rate,
-                )
+                self._compiled_active(first, " (cached kernels, no handover)")
             if first.ready.is_set():
                 break
             if not first.alive:
@@ -428,14 +422,20 @@ class LoopProcess(LoopCommands):
             self._stats = idle_stats(standby.rate)
             self._active = standby
             self._go(standby, snap)
-        self._compile_done = time.monotonic() - (self._compile_started or 0.0)
-        log.info(
-            "compiled planner active after %.1f s; loop at %.0f Hz",
-            self._compile_done,
-            standby.rate,
-        )
+        self._compiled_active(standby)
         if old is not None:
             old.stop(timeout=1.0)
+
+    def _compiled_active(self, child: _Child, how: str = "") -> None:
+        """Note and log that the compiled child runs the loop (after a handover, or from
+        the start when cached kernels made it ready first): the line tests wait for."""
+        self._compile_done = time.monotonic() - (self._compile_started or 0.0)
+        log.info(
+            "compiled planner active after %.1f s%s; loop at %.0f Hz",
+            self._compile_done,
+            how,
+            child.rate,
+        )
 
     def _on_death(self, dead: _Child) -> None:
         why = describe_exit(dead.process.exitcode)

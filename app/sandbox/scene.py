@@ -139,32 +139,30 @@ def base_wxyz(q: np.ndarray) -> np.ndarray:
     return np.array([q[6], q[3], q[4], q[5]])  # pinocchio stores (x, y, z, w)
 
 
+def _phase(event: Any) -> str:
+    """A gizmo event's phase: ``start``, ``update`` or ``end`` (a plain pose: update)."""
+    return getattr(event, "phase", "update")
+
+
 class QueuedUpdates:
     """Counts the gizmo update events queued and not yet handled, per gizmo and client:
-    an update with a newer one of the same drag behind it is superseded. Starts and ends
-    are never counted (a drag's bookkeeping needs each)."""
+    an update with a newer one of the same drag behind it is superseded. Only updates
+    are counted (a drag's start and end are each needed for its bookkeeping)."""
 
     def __init__(self) -> None:
         self._lock = threading.Lock()
         self._waiting: dict[tuple[str, int | None], int] = {}
 
-    @staticmethod
-    def _is_update(event: Any) -> bool:
-        return getattr(event, "phase", "update") == "update"
+    def queued(self, key: str, client_id: int | None) -> None:
+        """An update was queued (viser's event loop)."""
+        token = (key, client_id)
+        with self._lock:
+            self._waiting[token] = self._waiting.get(token, 0) + 1
 
-    def queued(self, key: str, event: Any) -> None:
-        """An event was queued (viser's event loop)."""
-        if self._is_update(event):
-            token = (key, event.client_id)
-            with self._lock:
-                self._waiting[token] = self._waiting.get(token, 0) + 1
-
-    def superseded(self, key: str, event: Any) -> bool:
-        """The event is being handled (the worker): True if it is an update with a newer
-        update of the same gizmo from the same client still queued."""
-        if not self._is_update(event):
-            return False
-        token = (key, event.client_id)
+    def superseded(self, key: str, client_id: int | None) -> bool:
+        """An update is being handled (the worker): True if a newer update of the same
+        gizmo from the same client is still queued."""
+        token = (key, client_id)
         with self._lock:
             left = self._waiting.get(token, 1) - 1
             if left > 0:
@@ -294,12 +292,13 @@ class Scene:
         # one submit per handled batch, not one per message (5 000/s starved the watchers).
         @gizmo.on_update
         async def _(event: viser.TransformControlsEvent) -> None:
-            self._updates.queued(key, event)
+            if _phase(event) == "update":
+                self._updates.queued(key, event.client_id)
             self._events.submit(handle, event).add_done_callback(_log_failure)
 
         def handle(event: viser.TransformControlsEvent) -> None:
-            phase = getattr(event, "phase", "update")
-            if self._updates.superseded(key, event):
+            phase = _phase(event)
+            if phase == "update" and self._updates.superseded(key, event.client_id):
                 return
             if phase == "start":
                 if event.client_id is not None and event.client_id not in self._connected():
