@@ -9,6 +9,7 @@ app/link/predictor.py); wall-clock waits are generous bounds."""
 from __future__ import annotations
 
 import math
+import time
 from collections.abc import Iterator
 from types import SimpleNamespace
 
@@ -23,7 +24,7 @@ from space_teleop.app.link.model import LinkSettings, LinkSettingsError
 from space_teleop.app.link.predictor import PoseReader, due_tick
 from space_teleop.app.sandbox import Sandbox
 from space_teleop.app.sandbox.ee_target import EeTarget
-from space_teleop.app.sandbox.link_tab import check_drop_percent, in_flight_text
+from space_teleop.app.sandbox.link_tab import EDIT_GRACE_S, check_drop_percent, in_flight_text
 from space_teleop.app.sandbox.net import free_port
 from space_teleop.app.sandbox.supervisory import pending_text
 from space_teleop.planner.errors import InvalidTarget
@@ -364,6 +365,46 @@ def test_jitter_and_drop_fields_reach_the_link_and_bad_values_change_nothing(
     finally:
         loop.set_noise(jitter_s=0.0, drop_rate=0.0)
     wait_until(lambda: tab.jitter.value == 0.0 and tab.drop.value == 0.0, 15.0, "back to 0")
+
+
+def test_an_edit_of_one_noise_field_leaves_the_others_applied_value(
+    sandbox: Sandbox, client: WsClient
+) -> None:
+    """The jitter field still showing a stale value (a refresh racing an edit) when the
+    drop rate is edited: only the drop rate changes (CI: the drop callback sent the
+    stale jitter back with it, and the jitter was lost)."""
+    loop, tab = loop_of(sandbox), sandbox.gui.link
+    try:
+        _set(client, tab.jitter, 0.05)
+        wait_until(lambda: loop.settings_link.up.jitter_s == 0.05, 15.0, "the jitter")
+        tab.jitter._impl.value = 0.0  # stale, as a refresh's write that is not mended yet
+        _set(client, tab.drop, 20.0)
+        wait_until(lambda: loop.settings_link.up.drop_rate == 0.2, 15.0, "the drop rate")
+        assert loop.settings_link.up.jitter_s == 0.05
+        assert loop.settings_link.down.jitter_s == 0.05
+        wait_until(lambda: tab.jitter.value == 0.05, 15.0, "the jitter field mended")
+    finally:
+        loop.set_noise(jitter_s=0.0, drop_rate=0.0)
+    wait_until(lambda: tab.jitter.value == 0.0 and tab.drop.value == 0.0, 15.0, "back to 0")
+
+
+def test_a_refresh_leaves_a_field_whose_edit_is_not_applied_yet(sandbox: Sandbox) -> None:
+    """viser stores a client's value and only then runs the callback (in a thread pool):
+    a refresh meanwhile, from settings that predate the edit, must not write it back."""
+    loop, gui = loop_of(sandbox), sandbox.gui
+    tab, impl = gui.link, gui.link.drop._impl
+    assert loop.settings_link.up.drop_rate == 0.0
+    try:
+        impl.value, impl.update_timestamp = 33.0, time.time()  # an edit, callback pending
+        tab.refresh(gui.shown)
+        assert tab.drop.value == 33.0
+        impl.update_timestamp = time.time() - EDIT_GRACE_S - 0.1  # no callback came
+        tab.refresh(gui.shown)
+        assert tab.drop.value == 0.0  # the field follows the link again
+    finally:
+        impl.update_timestamp = 0.0
+    wait_until(lambda: tab.drop.value == 0.0, 5.0, "the field on the link's value")
+    assert loop.settings_link.up.drop_rate == 0.0
 
 
 # ----------------------------------------------------------------------------- browser

@@ -30,6 +30,7 @@ from .scene import Shown
 from .supervisory import SupervisoryControls
 
 CUSTOM = "custom"
+EDIT_GRACE_S = 1.0  # [s] a field written this recently is not refreshed (its callback runs)
 NO_LINK = (
     "No simulated link: commands reach the robot at its next tick and the robot is shown "
     "as it is. Start the sandbox with `--delay S` (round trip), `--delay-up S` / "
@@ -203,14 +204,19 @@ class LinkTab:
 
     def _on_noise(self, event: Any) -> None:
         """The jitter or drop-rate field: applied to both directions, or refused (the
-        sender told) and the field shows the link's value again."""
+        sender told) and the field shows the link's value again. Only the edited
+        quantity changes: the other field may still show a stale value for a moment
+        (a refresh racing an edit), which must not be sent back as a command."""
         if self.gate.spectator(event):
             self._show_settings()
             return
-        jitter, drop = self.jitter.value, self.drop.value
+        value = event.target.value
 
         def apply() -> None:
-            self.loop.set_noise(jitter_s=jitter, drop_rate=check_drop_percent(drop))
+            if event.target is self.jitter:
+                self.loop.set_noise(jitter_s=value)
+            else:
+                self.loop.set_noise(drop_rate=check_drop_percent(value))
 
         accepted = self.gate.command(event, apply)
         self._show_settings(fields=not accepted)  # a refused value reverts
@@ -255,13 +261,19 @@ class LinkTab:
         s = loop.settings_link  # the fields follow the link (also when set from code)
         shown.set("link_status", self.status, "content", link_text(s))
         # The fields against their own value, not the last one written: a refused edit
-        # is put back by the inbound gate or a callback thread, past Shown's memory.
+        # is put back by the inbound gate or a callback thread, past Shown's memory. A
+        # field written in the last EDIT_GRACE_S is left alone: ``s`` may predate a
+        # client's edit whose callback has not run yet, and writing it back would undo
+        # the edit before the callback reads it.
+        fresh = time.time() - EDIT_GRACE_S
         for handle, value in (
             (self.up, round(s.up.delay_s, 3)),
             (self.down, round(s.down.delay_s, 3)),
             (self.jitter, round(s.up.jitter_s, 3)),
             (self.drop, drop_percent(s)),
         ):
+            if handle.update_timestamp > fresh:
+                continue
             if not isinstance(handle.value, int | float) or abs(handle.value - value) > 1e-4:
                 handle.value = value
         if self.supervisory is not None:
