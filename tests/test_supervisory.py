@@ -20,11 +20,17 @@ from ws_client import WsClient, wait_until
 
 from space_teleop.app.errors import AppError
 from space_teleop.app.link.live import LinkedLoop
-from space_teleop.app.link.model import LinkSettings, LinkSettingsError
+from space_teleop.app.link.model import PRESET_NAMES, LinkSettings, LinkSettingsError
 from space_teleop.app.link.predictor import PoseReader, due_tick
 from space_teleop.app.sandbox import Sandbox
 from space_teleop.app.sandbox.ee_target import EeTarget
-from space_teleop.app.sandbox.link_tab import EDIT_GRACE_S, check_drop_percent, in_flight_text
+from space_teleop.app.sandbox.link_tab import (
+    CUSTOM,
+    EDIT_GRACE_S,
+    check_drop_percent,
+    in_flight_text,
+    preset_of,
+)
 from space_teleop.app.sandbox.net import free_port
 from space_teleop.app.sandbox.supervisory import pending_text
 from space_teleop.planner.errors import InvalidTarget
@@ -386,6 +392,34 @@ def test_an_edit_of_one_noise_field_leaves_the_others_applied_value(
     finally:
         loop.set_noise(jitter_s=0.0, drop_rate=0.0)
     wait_until(lambda: tab.jitter.value == 0.0 and tab.drop.value == 0.0, 15.0, "back to 0")
+
+
+def test_an_accepted_edit_redrawing_the_preset_leaves_a_pending_edit_of_another_field(
+    sandbox: Sandbox, client: WsClient
+) -> None:
+    """An accepted jitter edit redraws the preset line; when the dropdown still showed
+    another preset (its refresh lagging on a loaded machine), that write's callback ran
+    with no client and redrew every field from the link, so a drop-rate edit stored but
+    not yet read by its callback was set back to 0 and then applied as 0 (CI under load:
+    'timed out waiting for the drop rate')."""
+    loop, tab = loop_of(sandbox), sandbox.gui.link
+    drop = tab.drop._impl
+    name = preset_of(loop.settings_link)
+    stale = PRESET_NAMES[0] if name == CUSTOM else CUSTOM
+    try:
+        tab.preset._impl.value = stale  # the dropdown behind the link
+        # an edit whose callback is pending, stamped ahead so that no refresh of this
+        # test's length (a loaded machine) takes it for an old one
+        drop.value, drop.update_timestamp = 20.0, time.time() + 60.0
+        _set(client, tab.jitter, 0.05)
+        wait_until(lambda: loop.settings_link.up.jitter_s == 0.05, 15.0, "the jitter")
+        wait_until(lambda: tab.preset.value == name, 5.0, "the preset redrawn")
+        assert tab.drop.value == 20.0, "the pending drop-rate edit was overwritten"
+    finally:
+        drop.update_timestamp = 0.0  # no callback comes: the refresh puts the link's back
+        loop.set_noise(jitter_s=0.0, drop_rate=0.0)
+    wait_until(lambda: tab.jitter.value == 0.0 and tab.drop.value == 0.0, 15.0, "back to 0")
+    assert loop.settings_link.up.drop_rate == 0.0
 
 
 def test_a_refresh_leaves_a_field_whose_edit_is_not_applied_yet(sandbox: Sandbox) -> None:

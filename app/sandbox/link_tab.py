@@ -133,6 +133,7 @@ class LinkTab:
         self.supervisory: SupervisoryControls | None = None
         self.preview: MotionPreview | None = None
         self._last_text = 0.0
+        self._written: dict[int, float] = {}  # id(field) -> update stamp of our last write
         if not self.linked:
             self.status = gui.add_markdown(NO_LINK)
             return
@@ -176,39 +177,72 @@ class LinkTab:
         p = preset(name)
         return f"Source ({p.round_trip_s:g} s round trip): {p.source}"
 
-    def _show_settings(self, fields: bool = True) -> None:
-        """The link's settings in the tab; ``fields=False``: the preset and status lines
-        only (after an accepted edit the fields already show it, and writing them back
-        would undo an edit of another field that is arriving meanwhile)."""
+    def _fields(self, s: LinkSettings) -> tuple[tuple[Any, float], ...]:
+        """Each field with the link's value for it, as the field shows it."""
+        return (
+            (self.up, round(s.up.delay_s, 3)),
+            (self.down, round(s.down.delay_s, 3)),
+            (self.jitter, round(s.up.jitter_s, 3)),
+            (self.drop, drop_percent(s)),
+        )
+
+    def _show_fields(self, *only: Any) -> None:
+        """Fields back on the link's values: the ``only`` ones at once (a refused or a
+        spectator's edit, the delays a preset set), else each one but those a client
+        edited in the last :data:`EDIT_GRACE_S` — the link's settings may predate such
+        an edit while its callback has not run yet (viser stores the value, then runs
+        the callback in a thread pool), and writing them back would undo it unread."""
+        fresh = time.time() - EDIT_GRACE_S
+        for handle, value in self._fields(self.loop.settings_link):
+            stamp = handle.update_timestamp
+            if only:
+                if not any(handle is h for h in only):
+                    continue
+            elif stamp > fresh and stamp != self._written.get(id(handle)):
+                continue  # a client's recent edit, not this tab's own write
+            if not isinstance(handle.value, int | float) or abs(handle.value - value) > 1e-4:
+                handle.value = value
+                self._written[id(handle)] = handle.update_timestamp
+
+    def _show_link(self) -> None:
+        """The preset (its write's callback sees no client: nothing more happens), its
+        source and the status line, from the link; never the fields."""
         s = self.loop.settings_link
-        if fields:
-            self.up.value = round(s.up.delay_s, 3)
-            self.down.value = round(s.down.delay_s, 3)
-            self.jitter.value = round(s.up.jitter_s, 3)
-            self.drop.value = drop_percent(s)
         name = preset_of(s)
         if self.preset.value != name:
             self.preset.value = name
         self.source.content = self._source_text(name)
         self.status.content = link_text(s)
 
+    def _not_driving(self, event: Any) -> bool:
+        """True if ``event`` is no driver's edit: the echo of a server-side write (no
+        client; nothing to do: redrawing the other fields from there undid a client's
+        edit pending on one of them) or a spectator's (told by the gate; the element
+        it edited shows the link's value again, the others are left alone)."""
+        if not self.gate.spectator(event):
+            return False
+        if getattr(event, "client_id", None) is not None:
+            if event.target is self.preset:
+                self._show_link()
+            else:
+                self._show_fields(event.target)
+        return True
+
     def _on_delay(self, event: Any, up: bool) -> None:
-        if self.gate.spectator(event):
-            self._show_settings()
+        if self._not_driving(event):
             return
         handle = self.up if up else self.down
-        value = handle.value
-        kwargs = {"up_s": value} if up else {"down_s": value}
-        accepted = self.gate.command(event, self.loop.set_delays, **kwargs)
-        self._show_settings(fields=not accepted)  # a refused value reverts
+        kwargs = {"up_s": handle.value} if up else {"down_s": handle.value}
+        if not self.gate.command(event, self.loop.set_delays, **kwargs):
+            self._show_fields(handle)  # a refused value reverts
+        self._show_link()
 
     def _on_noise(self, event: Any) -> None:
         """The jitter or drop-rate field: applied to both directions, or refused (the
         sender told) and the field shows the link's value again. Only the edited
         quantity changes: the other field may still show a stale value for a moment
         (a refresh racing an edit), which must not be sent back as a command."""
-        if self.gate.spectator(event):
-            self._show_settings()
+        if self._not_driving(event):
             return
         value = event.target.value
 
@@ -218,17 +252,20 @@ class LinkTab:
             else:
                 self.loop.set_noise(drop_rate=check_drop_percent(value))
 
-        accepted = self.gate.command(event, apply)
-        self._show_settings(fields=not accepted)  # a refused value reverts
+        if not self.gate.command(event, apply):
+            self._show_fields(event.target)  # a refused value reverts
+        self._show_link()
 
     def _on_preset(self, event: Any) -> None:
-        name = self.preset.value
-        if self.gate.spectator(event) or name == CUSTOM:
-            self._show_settings()
+        """A preset sets both delays (and the two fields); ``custom`` changes nothing."""
+        if self._not_driving(event):
             return
-        half = preset(name).round_trip_s / 2.0
-        self.gate.command(event, self.loop.set_delays, up_s=half, down_s=half)
-        self._show_settings()
+        name = self.preset.value
+        if name != CUSTOM:
+            half = preset(name).round_trip_s / 2.0
+            if self.gate.command(event, self.loop.set_delays, up_s=half, down_s=half):
+                self._show_fields(self.up, self.down)
+        self._show_link()
 
     # ------------------------------------------------------------------ frames
 
@@ -261,21 +298,8 @@ class LinkTab:
         s = loop.settings_link  # the fields follow the link (also when set from code)
         shown.set("link_status", self.status, "content", link_text(s))
         # The fields against their own value, not the last one written: a refused edit
-        # is put back by the inbound gate or a callback thread, past Shown's memory. A
-        # field written in the last EDIT_GRACE_S is left alone: ``s`` may predate a
-        # client's edit whose callback has not run yet, and writing it back would undo
-        # the edit before the callback reads it.
-        fresh = time.time() - EDIT_GRACE_S
-        for handle, value in (
-            (self.up, round(s.up.delay_s, 3)),
-            (self.down, round(s.down.delay_s, 3)),
-            (self.jitter, round(s.up.jitter_s, 3)),
-            (self.drop, drop_percent(s)),
-        ):
-            if handle.update_timestamp > fresh:
-                continue
-            if not isinstance(handle.value, int | float) or abs(handle.value - value) > 1e-4:
-                handle.value = value
+        # is put back by the inbound gate or a callback thread, past Shown's memory.
+        self._show_fields()
         if self.supervisory is not None:
             self.supervisory.refresh(shown)
         name = preset_of(s)
