@@ -149,6 +149,23 @@ def _settled(page, height: int, timeout: float = 30.0) -> bytes:
         previous = current
 
 
+def _robot_pixels(with_robot: np.ndarray, without: np.ndarray, height: int) -> np.ndarray:
+    """Pixels above ``height`` where the view with the robot differs (> 40) from every
+    pixel within one of it in the view without: the robot, not the whole view shifted by
+    a pixel between the two shots (CI under load: the stars and the obstacle's label
+    moved 1 px up, and the label at the right edge counted as robot, box (8, 96, 389,
+    383); the robot's outline erodes by at most that pixel)."""
+    a = with_robot[:height]
+    rows, cols = a.shape[:2]
+    b = np.pad(without[:height], ((1, 1), (1, 1), (0, 0)), mode="edge")
+    nearest = np.full((rows, cols), np.iinfo(np.int64).max)
+    for dy in (0, 1, 2):
+        for dx in (0, 1, 2):
+            shifted = b[dy : dy + rows, dx : dx + cols]
+            nearest = np.minimum(nearest, np.abs(a - shifted).max(axis=2))
+    return nearest > 40
+
+
 def test_phone_layout_shows_the_whole_robot_above_a_compact_panel(
     sandbox: Sandbox, page, tmp_path: Path
 ) -> None:
@@ -206,7 +223,7 @@ def test_phone_layout_shows_the_whole_robot_above_a_compact_panel(
         other.close()
     # Above the sheet (its text changes meanwhile): a robot running under the sheet
     # would reach the band's bottom edge.
-    robot = np.abs(_image(with_robot) - _image(without_robot)).max(axis=2)[:top] > 40
+    robot = _robot_pixels(_image(with_robot), _image(without_robot), top)
     (tmp_path / "with.png").write_bytes(with_robot)
     (tmp_path / "without.png").write_bytes(without_robot)
     assert robot.sum() > 3000, f"only {robot.sum()} pixels changed when the robot was hidden"
