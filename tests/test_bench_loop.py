@@ -6,6 +6,7 @@ and are reported by ``space-teleop bench loop``, not asserted here.
 
 from __future__ import annotations
 
+import os
 import re
 import subprocess
 import sys
@@ -31,17 +32,23 @@ def test_bench_with_three_clients_reports_its_figures() -> None:
     assert steps > 0 and seconds > 1.5  # the loop ran while they watched
 
 
-def test_delay_run_records_and_reports() -> None:
+def test_delay_run_records_and_reports(tmp_path) -> None:
     """``--delay 7 --record``: the sandbox behind a 7 s round trip, a session recorded
-    during the steady phase (and its temporary runs folder removed)."""
+    during the steady phase; its temporary folders (the runs, the browser's nice
+    wrapper) are removed."""
     proc = subprocess.run(
         [sys.executable, "-m", "space_teleop.app.cli", "bench", "loop", "--clients", "1"]
         + ["--seconds", "1.5", "--delay", "7", "--record"],
         capture_output=True,
         text=True,
         timeout=300,
+        env={**os.environ, "TMPDIR": str(tmp_path)},
     )
     assert proc.returncode == 0, proc.stderr[-2000:]
+    ours = sorted(
+        p.name for p in tmp_path.iterdir() if p.name.startswith(("space-teleop-", "bench-"))
+    )
+    assert ours == [], ours
     out = proc.stdout
     assert re.search(r"steady 1.5 s: achieved ([\d.]+) Hz", out), out
     recorded = re.search(r"^recorded ([\d.]+) s of session \((\d+) bytes\)", out, re.MULTILINE)

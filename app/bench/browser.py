@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import os
 import stat
-import tempfile
 from pathlib import Path
 
 CHROMIUM = "/usr/bin/chromium"  # Debian's chromium (the README's test command installs it)
@@ -19,11 +18,12 @@ CHROMIUM_ARGS = [
 ]
 
 
-def low_priority_browser(executable: str, pin_to_last_cpu: bool = False) -> str:
-    """A wrapper script that starts the browser at nice 19 (optionally on the last CPU)."""
+def low_priority_browser(executable: str, folder: Path, pin_to_last_cpu: bool = False) -> str:
+    """A wrapper script in ``folder`` (the caller removes it) that starts the browser at
+    nice 19 (optionally on the last CPU)."""
     cpus = sorted(os.sched_getaffinity(0))
     pin = f"taskset -c {cpus[-1]} " if pin_to_last_cpu and len(cpus) > 1 else ""
-    path = Path(tempfile.mkdtemp(prefix="space-teleop-bench-")) / "chromium"
+    path = folder / "chromium"
     path.write_text(f'#!/bin/sh\nexec nice -n 19 {pin}{executable} "$@"\n')
     path.chmod(path.stat().st_mode | stat.S_IEXEC)
     return str(path)

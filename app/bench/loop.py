@@ -81,9 +81,14 @@ class Run(NamedTuple):
 
 
 def run(args: argparse.Namespace) -> int:
-    executable = args.chromium
-    if not args.no_browser_nice:
-        executable = low_priority_browser(args.chromium, args.pin_browsers)
+    with tempfile.TemporaryDirectory(prefix="space-teleop-bench-") as folder:
+        executable = args.chromium
+        if not args.no_browser_nice:
+            executable = low_priority_browser(args.chromium, Path(folder), args.pin_browsers)
+        return _run(args, executable)
+
+
+def _run(args: argparse.Namespace, executable: str) -> int:
     if args.compare_delay is not None:
         plans = [("no link", None), (f"{args.compare_delay:g} s round trip", args.compare_delay)]
     elif args.delay is not None:

@@ -146,7 +146,8 @@ def run(args: argparse.Namespace) -> int:
         cache = tempfile.TemporaryDirectory(prefix="space-teleop-cold-")
         env["SPACE_TELEOP_CACHE"] = cache.name
         env.pop("NUMBA_CACHE_DIR", None)
-    log_path = Path(tempfile.mkdtemp(prefix="space-teleop-bench-")) / "serve.log"
+    log_dir = tempfile.TemporaryDirectory(prefix="space-teleop-bench-")
+    log_path = Path(log_dir.name) / "serve.log"
     t0 = time.monotonic()
     proc = subprocess.Popen(
         [sys.executable, "-m", "space_teleop.app.cli", "serve", "--port", str(port)],
@@ -165,12 +166,13 @@ def run(args: argparse.Namespace) -> int:
 
     try:
         if not _wait(answers, args.timeout):
-            print("the page never answered", file=sys.stderr)
+            print("the page never answered", _tail(log_path), sep="\n", file=sys.stderr)
             return 1
         first_page = time.monotonic() - t0
         print(f"{'cold' if args.cold else 'warm'} start: first page after {first_page:.1f} s")
         if not _wait(lambda: "compiled planner active" in log_path.read_text(), args.timeout):
-            print("the compiled planner never took over", file=sys.stderr)
+            print("the compiled planner never took over", _tail(log_path), sep="\n",
+                  file=sys.stderr)  # fmt: skip
             return 1
         print(f"compiled planner active after {time.monotonic() - t0:.1f} s")
         if args.flood_seconds > 0:
@@ -191,6 +193,13 @@ def run(args: argparse.Namespace) -> int:
                 os.kill(pid, signal.SIGKILL)
         if cache is not None:
             cache.cleanup()
+        log_dir.cleanup()
+
+
+def _tail(log_path: Path, lines: int = 20) -> str:
+    """The server log's last lines (its folder is removed when the run ends)."""
+    text = log_path.read_text(errors="replace").splitlines()[-lines:]
+    return "server log, last lines:\n" + "\n".join(text)
 
 
 def _flood(pid: int, port: int, rate: float, seconds: float) -> None:
