@@ -11,6 +11,7 @@ from __future__ import annotations
 import math
 import time
 from collections.abc import Iterator
+from contextlib import contextmanager
 from types import SimpleNamespace
 
 import numpy as np
@@ -181,6 +182,18 @@ def _settle(sb: Sandbox) -> None:
     wait_until(lambda: not loop_of(sb).in_flight(), 10.0, "nothing in flight")
 
 
+@contextmanager
+def _noise_restored(sb: Sandbox) -> Iterator[None]:
+    """The link's jitter and drop rate set back to 0 at the end (also on a failure), and
+    then, on success, both fields showing it."""
+    loop, tab = loop_of(sb), sb.gui.link
+    try:
+        yield
+    finally:
+        loop.set_noise(jitter_s=0.0, drop_rate=0.0)
+    wait_until(lambda: tab.jitter.value == 0.0 and tab.drop.value == 0.0, 15.0, "back to 0")
+
+
 def test_a_supervisory_drag_sends_nothing_and_send_sends_exactly_the_pending_target(
     sandbox: Sandbox, client: WsClient
 ) -> None:
@@ -344,7 +357,7 @@ def test_jitter_and_drop_fields_reach_the_link_and_bad_values_change_nothing(
     sandbox: Sandbox, client: WsClient
 ) -> None:
     loop, tab = loop_of(sandbox), sandbox.gui.link
-    try:
+    with _noise_restored(sandbox):
         _set(client, tab.jitter, 0.05)
         wait_until(lambda: loop.settings_link.up.jitter_s == 0.05, 15.0, "the jitter")
         assert loop.settings_link.down.jitter_s == 0.05 and loop.predictor.jitter_up_s == 0.05
@@ -368,9 +381,6 @@ def test_jitter_and_drop_fields_reach_the_link_and_bad_values_change_nothing(
         with pytest.raises(LinkSettingsError, match="drop rate must be in"):
             loop.set_noise(drop_rate=1.0)
         assert loop.settings_link == settings
-    finally:
-        loop.set_noise(jitter_s=0.0, drop_rate=0.0)
-    wait_until(lambda: tab.jitter.value == 0.0 and tab.drop.value == 0.0, 15.0, "back to 0")
 
 
 def test_an_edit_of_one_noise_field_leaves_the_others_applied_value(
@@ -380,7 +390,7 @@ def test_an_edit_of_one_noise_field_leaves_the_others_applied_value(
     drop rate is edited: only the drop rate changes (CI: the drop callback sent the
     stale jitter back with it, and the jitter was lost)."""
     loop, tab = loop_of(sandbox), sandbox.gui.link
-    try:
+    with _noise_restored(sandbox):
         _set(client, tab.jitter, 0.05)
         wait_until(lambda: loop.settings_link.up.jitter_s == 0.05, 15.0, "the jitter")
         tab.jitter._impl.value = 0.0  # stale, as a refresh's write that is not mended yet
@@ -389,9 +399,6 @@ def test_an_edit_of_one_noise_field_leaves_the_others_applied_value(
         assert loop.settings_link.up.jitter_s == 0.05
         assert loop.settings_link.down.jitter_s == 0.05
         wait_until(lambda: tab.jitter.value == 0.05, 15.0, "the jitter field mended")
-    finally:
-        loop.set_noise(jitter_s=0.0, drop_rate=0.0)
-    wait_until(lambda: tab.jitter.value == 0.0 and tab.drop.value == 0.0, 15.0, "back to 0")
 
 
 def test_an_accepted_edit_redrawing_the_preset_leaves_a_pending_edit_of_another_field(
@@ -406,19 +413,18 @@ def test_an_accepted_edit_redrawing_the_preset_leaves_a_pending_edit_of_another_
     drop = tab.drop._impl
     name = preset_of(loop.settings_link)
     stale = PRESET_NAMES[0] if name == CUSTOM else CUSTOM
-    try:
-        tab.preset._impl.value = stale  # the dropdown behind the link
-        # an edit whose callback is pending, stamped ahead so that no refresh of this
-        # test's length (a loaded machine) takes it for an old one
-        drop.value, drop.update_timestamp = 20.0, time.time() + 60.0
-        _set(client, tab.jitter, 0.05)
-        wait_until(lambda: loop.settings_link.up.jitter_s == 0.05, 15.0, "the jitter")
-        wait_until(lambda: tab.preset.value == name, 5.0, "the preset redrawn")
-        assert tab.drop.value == 20.0, "the pending drop-rate edit was overwritten"
-    finally:
-        drop.update_timestamp = 0.0  # no callback comes: the refresh puts the link's back
-        loop.set_noise(jitter_s=0.0, drop_rate=0.0)
-    wait_until(lambda: tab.jitter.value == 0.0 and tab.drop.value == 0.0, 15.0, "back to 0")
+    with _noise_restored(sandbox):
+        try:
+            tab.preset._impl.value = stale  # the dropdown behind the link
+            # an edit whose callback is pending, stamped ahead so that no refresh of
+            # this test's length (a loaded machine) takes it for an old one
+            drop.value, drop.update_timestamp = 20.0, time.time() + 60.0
+            _set(client, tab.jitter, 0.05)
+            wait_until(lambda: loop.settings_link.up.jitter_s == 0.05, 15.0, "the jitter")
+            wait_until(lambda: tab.preset.value == name, 5.0, "the preset redrawn")
+            assert tab.drop.value == 20.0, "the pending drop-rate edit was overwritten"
+        finally:
+            drop.update_timestamp = 0.0  # no callback comes: the refresh puts the link's back
     assert loop.settings_link.up.drop_rate == 0.0
 
 
